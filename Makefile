@@ -1,0 +1,63 @@
+# sphpetsc — two-command set-up:  make setup && make test
+SHELL := /bin/bash
+PY    := .venv/bin/python
+NP    ?= 2
+
+# OpenMPI as root in CI / containers, and more ranks than cores.
+export OMPI_ALLOW_RUN_AS_ROOT := 1
+export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
+export OMPI_MCA_rmaps_base_oversubscribe := 1
+export OMPI_MCA_btl_vader_single_copy_mechanism := none
+# keep BLAS single-threaded: MPI ranks already use the cores
+export OMP_NUM_THREADS := 1
+export OPENBLAS_NUM_THREADS := 1
+
+DEBIAN_PACKAGES := python3-petsc4py python3-mpi4py openmpi-bin python3-scipy python3-h5py \
+                   python3-matplotlib python3-shapely python3-venv python3-pip
+
+.PHONY: setup system venv test test-fast demo bench lint clean
+
+setup: system venv
+
+system:
+	@if command -v apt-get >/dev/null 2>&1; then \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  missing=$$(for p in $(DEBIAN_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
+	  if [ -n "$$missing" ]; then \
+	    echo "installing Debian packages: $$missing"; \
+	    $$SUDO apt-get update -q && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -q $$missing; \
+	  else echo "Debian packages present"; fi; \
+	else echo "no apt-get: bring PETSc>=3.18 + petsc4py + mpi4py yourself (see README)"; fi
+
+venv:
+	@test -x $(PY) || /usr/bin/python3 -m venv --system-site-packages .venv
+	@# Debian's petsc4py is found through the 'petsc' alternative, which only the -dev package sets;
+	@# without it, point the venv at the real-scalar build directly.
+	@$(PY) -c "import petsc4py" 2>/dev/null || { \
+	  d=$$(ls -d /usr/lib/petscdir/petsc3.*/*-real/lib/python3/dist-packages 2>/dev/null | sort -V | tail -n 1); \
+	  test -n "$$d" || { echo "petsc4py not found: install python3-petsc4py or see README (HPC route)"; exit 1; }; \
+	  echo "$$d" > $$($(PY) -c "import sysconfig; print(sysconfig.get_paths()['purelib'])")/debian-petsc4py.pth; }
+	@# pin the Debian-built stack so pip never replaces numpy (petsc4py is built against numpy 1.x)
+	@$(PY) -c "import numpy, scipy, mpi4py, petsc4py, matplotlib, shapely; \
+	  print('\n'.join(f'{m.__name__}=={m.__version__}' for m in (numpy, scipy, mpi4py, petsc4py, matplotlib, shapely)))" \
+	  > .venv/constraints.txt
+	$(PY) -m pip install -q --no-build-isolation -c .venv/constraints.txt -e '.[test]'
+	$(PY) -c "import sphpetsc, petsc4py, numpy; print('sphpetsc', sphpetsc.__version__, 'petsc4py', petsc4py.__version__, 'numpy', numpy.__version__)"
+
+test:
+	$(PY) -m pytest -q -rs tests
+
+test-fast:
+	$(PY) -m pytest -q -m "not mpi and not slow" tests
+
+demo:
+	mpiexec -n $(NP) $(PY) -m mpi4py -m sphpetsc cases/demo.py -o out/demo
+
+bench:
+	$(PY) bench/bench_operators.py
+
+lint:
+	$(PY) -m ruff check sphpetsc tests cases bench || true
+
+clean:
+	rm -rf out .pytest_cache build *.egg-info
