@@ -1,0 +1,402 @@
+r"""Hydraulic constitutive models (soil-water retention and relative permeability).
+
+Each model maps the water-pressure head :math:`h` (length, negative in the unsaturated zone) to the
+degree of saturation :math:`S_r(h)` and the relative permeability :math:`k_r(h)` (so that
+:math:`\mathbf{k}(h) = k_r(h)\,\mathbf{k}^{sat}`), together with their derivatives
+:math:`dS_r/dh` (which gives the specific moisture :math:`C_s = n\,dS_r/dh` of eq. (30) of
+Lian et al., CMAME 387 (2021) 114169) and :math:`dk_r/dh` (for Jacobians).
+
+Models are chosen by name through a registry::
+
+    >>> from sphpetsc.soils import from_name
+    >>> soil = from_name(
+    ...     "van_genuchten_mualem", S_sat=1.0, S_res=0.0625, g_a=3.383, g_n=1.3774, g_l=1.25
+    ... )
+
+Registered models (and aliases):
+
+``van_genuchten_mualem`` (``vgm``, ``van_genuchten``)
+    eqs. (31)-(32), parameters ``S_sat, S_res, g_a, g_n, g_l`` (Table 1 of the paper).
+``gardner`` (``exponential``)
+    eq. (75), parameters ``alpha, S_sat, S_res`` (Table 3 of the paper).
+
+All functions are vectorised over ``h`` (any array shape, or a scalar) and return float arrays.
+For :math:`h \ge 0` every model is saturated: :math:`S_r = S_{sat}`, :math:`k_r = 1`, and both
+derivatives are 0. Lengths are in the unit of the parameters (m in the paper: ``g_a`` and
+``alpha`` in 1/m, ``h`` in m).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import MISSING, dataclass, fields
+from typing import ClassVar, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from sphpetsc.errors import InputError
+
+__all__ = [
+    "InvalidParameterError",
+    "UnknownModelError",
+    "SoilState",
+    "SoilModel",
+    "VanGenuchtenMualem",
+    "Gardner",
+    "from_name",
+    "available_models",
+]
+
+logger = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+
+#: Largest scaled suction :math:`g_a |h|` evaluated; drier heads (including ``-inf``) are
+#: evaluated there, which is the dry limit to double precision (:math:`S_e < 10^{-100}`).
+_MAX_SCALED_SUCTION = 1.0e150
+#: Smallest scaled suction evaluated (``g_a |h|`` can underflow to 0 for subnormal ``h``).
+_MIN_SCALED_SUCTION = float(np.finfo(float).tiny)
+
+
+class InvalidParameterError(InputError):
+    """A physical or model parameter is out of range (a ``ValueError``).
+
+    Parameters
+    ----------
+    parameter
+        Name of the offending parameter, as the user spelled it.
+    value
+        The value that was given.
+    reason
+        What is wrong, e.g. ``"must be > 1"``.
+    """
+
+    def __init__(self, parameter: str, value: object, reason: str) -> None:
+        self.parameter = parameter
+        self.value = value
+        super().__init__(f"invalid {parameter}={value!r}: {reason}")
+
+
+class UnknownModelError(InvalidParameterError):
+    """An unknown soil-model name; the message lists the valid names."""
+
+    def __init__(self, name: str, valid: list[str]) -> None:
+        super().__init__(
+            "soil model", name, "unknown soil model; valid names are " + ", ".join(valid)
+        )
+
+
+class SoilState(NamedTuple):
+    """Retention and permeability of a soil at a set of heads (arrays of the shape of ``h``)."""
+
+    effective_saturation: FloatArray
+    saturation: FloatArray
+    relative_permeability: FloatArray
+    dsaturation_dh: FloatArray
+    drelative_permeability_dh: FloatArray
+
+
+_REGISTRY: dict[str, type[SoilModel]] = {}
+_ALIASES: dict[str, str] = {}
+
+
+def _check_saturations(S_sat: float, S_res: float) -> None:
+    if not (np.isfinite(S_sat) and 0.0 < S_sat <= 1.0):
+        raise InvalidParameterError("S_sat", S_sat, "must satisfy 0 < S_sat <= 1")
+    if not (np.isfinite(S_res) and 0.0 <= S_res):
+        raise InvalidParameterError("S_res", S_res, "must be >= 0")
+    if S_res >= S_sat:
+        raise InvalidParameterError("S_res", S_res, f"must be < S_sat = {S_sat!r}")
+
+
+def _positive(name: str, value: float) -> None:
+    if not (np.isfinite(value) and value > 0.0):
+        raise InvalidParameterError(name, value, "must be finite and > 0")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SoilModel:
+    """Base class of the soil models: the interface the seepage solver uses.
+
+    Subclasses register themselves by name with ``class X(SoilModel, name="x", aliases=(...))``
+    and implement :meth:`state`, which evaluates all four quantities from shared intermediates.
+
+    Parameters
+    ----------
+    S_sat
+        Degree of saturation when the pores are filled, :math:`S_{sat}` (``0 < S_sat <= 1``).
+    S_res
+        Residual degree of saturation, :math:`S_{res}` (``0 <= S_res < S_sat``).
+    """
+
+    name: ClassVar[str]
+
+    S_sat: float
+    S_res: float
+
+    def __init_subclass__(cls, *, name: str, aliases: tuple[str, ...] = (), **kwargs: object):
+        super().__init_subclass__(**kwargs)
+        cls.name = name
+        _REGISTRY[name] = cls
+        for alias in aliases:
+            _ALIASES[alias] = name
+
+    def __post_init__(self) -> None:
+        _check_saturations(self.S_sat, self.S_res)
+
+    def state(self, h: ArrayLike) -> SoilState:
+        """Evaluate :math:`S_e, S_r, k_r, dS_r/dh, dk_r/dh` at ``h`` in one pass."""
+        raise NotImplementedError
+
+    def saturation(self, h: ArrayLike) -> FloatArray:
+        r"""Degree of saturation :math:`S_r(h) = S_{res} + (S_{sat} - S_{res}) S_e(h)`."""
+        return self.state(h).saturation
+
+    def effective_saturation(self, h: ArrayLike) -> FloatArray:
+        r""":math:`S_e = (S_r - S_{res})/(S_{sat} - S_{res}) \in [0, 1]`."""
+        return self.state(h).effective_saturation
+
+    def relative_permeability(self, h: ArrayLike) -> FloatArray:
+        r""":math:`k_r(h) \in [0, 1]`, so that :math:`\mathbf{k} = k_r \mathbf{k}^{sat}`."""
+        return self.state(h).relative_permeability
+
+    def dsaturation_dh(self, h: ArrayLike) -> FloatArray:
+        r""":math:`dS_r/dh \ge 0` (1/length); the specific moisture is :math:`C_s = n\,dS_r/dh`."""
+        return self.state(h).dsaturation_dh
+
+    def drelative_permeability_dh(self, h: ArrayLike) -> FloatArray:
+        r""":math:`dk_r/dh \ge 0` (1/length)."""
+        return self.state(h).drelative_permeability_dh
+
+    def parameters(self) -> dict[str, float]:
+        """The model parameters by their paper names (the keywords of :func:`from_name`)."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.init}
+
+
+def _split(h: ArrayLike) -> tuple[FloatArray, NDArray[np.bool_]]:
+    h_arr = np.asarray(h, dtype=float)
+    return h_arr, h_arr < 0.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class VanGenuchtenMualem(SoilModel, name="van_genuchten_mualem", aliases=("vgm", "van_genuchten")):
+    r"""van Genuchten retention curve with the Mualem conductivity model, eqs. (31)-(32).
+
+    .. math::
+
+        S_r = S_{res} + (S_{sat} - S_{res})\,[1 + (g_a |h|)^{g_n}]^{g_c},
+        \qquad g_c = \frac{1 - g_n}{g_n} = -m, \quad m = 1 - 1/g_n \qquad (31)
+
+        k_r = S_e^{g_l}\,\bigl[1 - (1 - S_e^{1/m})^{m}\bigr]^2 \qquad (32)
+
+    for :math:`h < 0`, and :math:`S_r = S_{sat}`, :math:`k_r = 1` for :math:`h \ge 0`.
+
+    Parameters
+    ----------
+    S_sat, S_res
+        Saturated and residual degree of saturation (Table 1: ``S_sat``, ``S_res``).
+    g_a
+        :math:`g_a > 0`, inverse air-entry head (1/length; Table 1 in 1/m).
+    g_n
+        :math:`g_n > 1`, pore-size distribution index.
+    g_l
+        Mualem pore-connectivity exponent :math:`g_l` (Table 1; Mualem's default is 0.5).
+    h_cap
+        Regularisation length (> 0, default 1e-6, same unit as ``h``); see Notes.
+
+    Notes
+    -----
+    With :math:`g_c = -m`, eq. (32) of the paper,
+    :math:`S_e^{g_l}[1 - (1 - S_e^{-1/g_c})^{-g_c}]^2`, is the standard Mualem-van Genuchten
+    form implemented here; its restatement as eq. (65),
+    :math:`S^{e_{gl}}[1 - (1 - S^{e_{gl}})^{-g_c}]^2`, is garbled and is not used.
+
+    Evaluation is in terms of :math:`x = g_a|h|` and logarithms, so that no cancellation or
+    overflow occurs near saturation or at very dry heads: with
+    :math:`L = \ln(1 + x^{g_n})`, :math:`S_e = e^{-mL}`,
+    :math:`1 - S_e^{1/m} = x^{g_n}/(1 + x^{g_n})`, and
+
+    .. math::
+
+        \frac{dS_e}{dh} = g_a (g_n - 1)\,x^{g_n - 1} (1 + x^{g_n})^{-m-1}, \qquad
+        \frac{dk_r}{dh} = S_e^{g_l} B \left[ g_l B \frac{1}{S_e}\frac{dS_e}{dh}
+                           + \frac{2}{x} \frac{dS_e}{dh} \right],
+
+    where :math:`B = 1 - (1 - S_e^{1/m})^m`. The derivative :math:`dS_r/dh` is continuous and
+    vanishes at :math:`h = 0^-`. For :math:`g_n < 2`, :math:`dk_r/dh \sim 2 g_a (g_n - 1)
+    x^{g_n - 2}` is unbounded as :math:`h \to 0^-`; it is therefore capped at its value at
+    :math:`h = -h_{cap}` for :math:`-h_{cap} < h < 0` (``k_r`` itself is not modified). For
+    :math:`g_n \ge 2` the derivative is bounded and is exact everywhere. Heads drier than
+    :math:`g_a|h| = 10^{150}` (including ``-inf``) are evaluated there (the dry limit), and
+    :math:`g_a|h|` is floored at the smallest normal double (about 2.2e-308).
+    """
+
+    g_a: float
+    g_n: float
+    g_l: float = 0.5
+    h_cap: float = 1.0e-6
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _positive("g_a", self.g_a)
+        if not (np.isfinite(self.g_n) and self.g_n > 1.0):
+            raise InvalidParameterError("g_n", self.g_n, "must be finite and > 1")
+        if not np.isfinite(self.g_l):
+            raise InvalidParameterError("g_l", self.g_l, "must be finite")
+        _positive("h_cap", self.h_cap)
+
+    @property
+    def m(self) -> float:
+        r""":math:`m = 1 - 1/g_n = -g_c`."""
+        return 1.0 - 1.0 / self.g_n
+
+    def _bracket(self, u: FloatArray, L: FloatArray) -> FloatArray:
+        r""":math:`B = 1 - (1 - S_e^{1/m})^m` from :math:`u = \ln x^{g_n}`, :math:`L = \ln(1+x^n)`.
+
+        :math:`\ln(1 - S_e^{1/m}) = \ln[x^{g_n}/(1 + x^{g_n})]` is :math:`u - L` when wet and
+        :math:`-\ln(1 + x^{-g_n})` when dry (no cancellation either way).
+        """
+        log_one_minus_w = np.where(u > 0.0, -np.logaddexp(0.0, -u), u - L)
+        return -np.expm1(self.m * log_one_minus_w)
+
+    def state(self, h: ArrayLike) -> SoilState:
+        h_arr, unsaturated = _split(h)
+        n, m, l = self.g_n, self.m, self.g_l
+        span = self.S_sat - self.S_res
+
+        S_e = np.ones_like(h_arr)
+        k_r = np.ones_like(h_arr)
+        dSe = np.zeros_like(h_arr)
+        dkr = np.zeros_like(h_arr)
+
+        x = np.clip(-self.g_a * h_arr[unsaturated], _MIN_SCALED_SUCTION, _MAX_SCALED_SUCTION)
+        log_x = np.log(x)
+        u = n * log_x  # ln x^n
+        L = np.logaddexp(0.0, u)  # ln(1 + x^n)
+        log_Se = -m * L
+        B = self._bracket(u, L)
+        log_c = np.log(self.g_a * (n - 1.0))
+        S_e[unsaturated] = np.exp(log_Se)
+        k_r[unsaturated] = np.exp(l * log_Se) * B * B
+        dSe[unsaturated] = np.exp(log_c + m * u - (m + 1.0) * L)
+
+        if n < 2.0:  # regularise the unbounded dk_r/dh near saturation
+            x_cap = self.g_a * self.h_cap
+            log_x = np.maximum(log_x, np.log(x_cap))
+            u = n * log_x
+            L = np.logaddexp(0.0, u)
+            log_Se = -m * L
+            B = self._bracket(u, L)
+        dSe_over_Se = np.exp(log_c + m * u - (m + 1.0) * L - log_Se)
+        dSe_over_x = np.exp(log_c + m * u - log_x - (m + 1.0) * L)
+        dkr[unsaturated] = np.exp(l * log_Se) * B * (l * B * dSe_over_Se + 2.0 * dSe_over_x)
+
+        return SoilState(
+            effective_saturation=S_e,
+            saturation=self.S_res + span * S_e,
+            relative_permeability=k_r,
+            dsaturation_dh=span * dSe,
+            drelative_permeability_dh=dkr,
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class Gardner(SoilModel, name="gardner", aliases=("exponential",)):
+    r"""Gardner exponential soil, eq. (75) (the paper's Example 1).
+
+    .. math::
+
+        S_r = S_{res} + (S_{sat} - S_{res})\,e^{-\alpha |h|}, \qquad
+        k_r = e^{-\alpha |h|} \qquad (75)
+
+    for :math:`h < 0`; saturated for :math:`h \ge 0`. The derivatives are
+    :math:`dS_r/dh = (S_{sat} - S_{res})\,\alpha e^{\alpha h}` and
+    :math:`dk_r/dh = \alpha e^{\alpha h}` for :math:`h < 0`.
+
+    Parameters
+    ----------
+    alpha
+        :math:`\alpha_l > 0` (1/length; Table 3: 2 1/m).
+    S_sat, S_res
+        Saturated and residual degree of saturation (Table 3: 1.0 and 0.23).
+
+    Notes
+    -----
+    Both derivatives jump from :math:`\alpha(S_{sat} - S_{res})` resp. :math:`\alpha` at
+    :math:`h = 0^-` to 0 at :math:`h = 0`, as the model itself has a kink there.
+    """
+
+    alpha: float
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _positive("alpha", self.alpha)
+
+    def state(self, h: ArrayLike) -> SoilState:
+        h_arr, unsat = _split(h)
+        e = np.where(unsat, np.exp(self.alpha * np.where(unsat, h_arr, 0.0)), 1.0)
+        de = np.where(unsat, self.alpha * e, 0.0)
+        span = self.S_sat - self.S_res
+        return SoilState(
+            effective_saturation=e,
+            saturation=self.S_res + span * e,
+            relative_permeability=e,
+            dsaturation_dh=span * de,
+            drelative_permeability_dh=de,
+        )
+
+
+def available_models() -> list[str]:
+    """Names of the registered soil models (without aliases), sorted."""
+    return sorted(_REGISTRY)
+
+
+def from_name(name: str, **params: float) -> SoilModel:
+    """Build a registered soil model by name.
+
+    Parameters
+    ----------
+    name
+        A registered name or alias (case-insensitive; ``-`` and spaces count as ``_``), see
+        :func:`available_models`.
+    **params
+        The model's parameters by their paper names, e.g. ``S_sat, S_res, g_a, g_n, g_l`` for
+        ``van_genuchten_mualem`` and ``alpha, S_sat, S_res`` for ``gardner``.
+
+    Raises
+    ------
+    UnknownModelError
+        ``name`` is not registered (the message lists the valid names).
+    InvalidParameterError
+        A parameter is missing, unknown, or out of range.
+    """
+    key = name.strip().lower().replace("-", "_").replace(" ", "_")
+    key = _ALIASES.get(key, key)
+    if key not in _REGISTRY:
+        valid = [
+            f"{n} (aliases: {', '.join(a for a, t in _ALIASES.items() if t == n)})"
+            if n in _ALIASES.values()
+            else n
+            for n in available_models()
+        ]
+        raise UnknownModelError(name, valid)
+    cls = _REGISTRY[key]
+    accepted = {f.name: f for f in fields(cls) if f.init}
+    unknown = sorted(set(params) - set(accepted))
+    if unknown:
+        raise InvalidParameterError(
+            unknown[0],
+            params[unknown[0]],
+            f"not a parameter of {key}; accepted: {', '.join(accepted)}",
+        )
+    missing = [
+        f.name
+        for f in accepted.values()
+        if f.name not in params and f.default is MISSING and f.default_factory is MISSING
+    ]
+    if missing:
+        raise InvalidParameterError(missing[0], None, f"required by {key}")
+    model = cls(**params)
+    logger.debug("soil model %s %s", key, model.parameters())
+    return model
