@@ -55,6 +55,8 @@ demo:
 
 bench:
 	$(PY) bench/bench_operators.py
+	$(PY) bench/operator_accuracy.py
+	$(PY) bench/bench_particles.py
 
 lint:
 	$(PY) -m ruff check sphpetsc tests cases bench || true
