@@ -314,10 +314,9 @@ def _cpu_model() -> str:
 
 
 def _nproc() -> str:
-    try:
-        return subprocess.run(["nproc"], capture_output=True, text=True).stdout.strip()
-    except OSError:
-        return str(os.cpu_count())
+    # not `nproc`: it honours OMP_NUM_THREADS, which the Makefile sets to 1
+    return str(len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+               else os.cpu_count())
 
 
 def _mem_total_gib() -> float:
@@ -488,7 +487,7 @@ the same run on the same particles.
 |---|---|
 | date | {started} |
 | CPU | {_cpu_model()} |
-| `nproc` | {_nproc()} |
+| cores available | {_nproc()} |
 | memory | {_mem_total_gib():.1f} GiB |
 | PETSc / petsc4py | {petsc} / {p4p} |
 | Python / numpy | {platform.python_version()} / {np.__version__} |
