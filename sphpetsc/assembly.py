@@ -80,7 +80,11 @@ class SPHOperators:
         kernel: str = "cubic",
         anisotropic: bool = False,
         cut=None,
+        surface_weights: str = "scheme",
+        surface_threshold: float = 0.95,
     ):
+        if surface_weights not in ("scheme", "plain"):
+            raise InputError(f"surface_weights must be 'scheme' or 'plain', got {surface_weights!r}")
         if scheme not in ops.SECOND_DERIVATIVE_SCHEMES:
             raise InputError(
                 f"unknown second-derivative scheme {scheme!r}; valid schemes: "
@@ -112,6 +116,31 @@ class SPHOperators:
             sws = ops.second_derivative_weights(
                 geom, self.kernel, scheme, L=L, gw=gw, report=self.report
             )
+            # eq. (68): D_surf = sum_j V_j W_ij (self included); < threshold: free surface
+            wk = geom.Vj * self.kernel.value(geom.r, geom.hij)
+            self.dsurf = geom.rowsum(wk) + particles.volume * self.kernel.value(0.0, particles.h)
+            self.free_surface = self.dsurf < surface_threshold
+            # the surface band: free-surface particles and their neighbours
+            surf_all = np.concatenate(
+                [self.free_surface, particles.ghost_values(self.free_surface.astype(float)) > 0.5])
+            band = self.free_surface | (
+                np.bincount(geom.row, weights=surf_all[geom.col], minlength=geom.n_rows) > 0)
+            band_all = np.concatenate([band, particles.ghost_values(band.astype(float)) > 0.5])
+            on = band_all[geom.row] | band_all[geom.col]
+            if surface_weights == "plain" and self.comm.allreduce(int(on.any())):
+                # eq. (72) on free-surface particles, with the plain kernel gradient (eq. 39
+                # weights) on every pair that touches the surface band (free-surface particles
+                # and their neighbours, whose normalisations L differ), both ways: V_i w_ij =
+                # V_j w_ji there, so the truncated surface neither gains nor loses water its
+                # neighbours do not see. Rows with such a pair carry no correction term (it is
+                # not pairwise antisymmetric), like eq. (72).
+                plain = ops.second_derivative_weights(geom, self.kernel, "espanol-revenga")
+                touched = np.bincount(geom.row, weights=on, minlength=geom.n_rows) > 0
+                self.uncorrected = touched
+                for k, ow in enumerate(sws):
+                    ow.w = np.where(on, plain[k].w, ow.w)
+                    if ow.corr is not None:
+                        ow.corr = np.where(touched[:, None], 0.0, ow.corr)
         t2 = time.perf_counter()
         with _EV_ASSEMBLY:
             cols = particles.row_all

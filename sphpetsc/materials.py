@@ -185,10 +185,10 @@ def storage_coefficient(
 def _as_tensor(k_sat: ArrayLike, dim: int | None) -> FloatArray:
     k = np.asarray(k_sat, dtype=float)
     if k.ndim == 0:
-        if dim not in (2, 3):
-            raise InvalidParameterError("dim", dim, "a scalar k_sat needs dim=2 or dim=3")
+        if dim not in (1, 2, 3):
+            raise InvalidParameterError("dim", dim, "a scalar k_sat needs dim=1, 2 or 3")
         k = float(k) * np.eye(dim)
-    if k.shape not in ((2, 2), (3, 3)):
+    if k.shape not in ((1, 1), (2, 2), (3, 3)):
         raise InvalidParameterError("k_sat", k_sat, "must be a scalar, a 2x2 or a 3x3 tensor")
     if dim is not None and k.shape[0] != dim:
         raise InvalidParameterError("k_sat", k_sat, f"is {k.shape[0]}D but dim={dim}")
@@ -276,7 +276,7 @@ class Material:
 
     @property
     def dim(self) -> int:
-        """Spatial dimension of :attr:`k_sat` (2 or 3)."""
+        """Spatial dimension of :attr:`k_sat` (1, 2 or 3)."""
         return self.k_sat.shape[0]
 
     @property

@@ -323,6 +323,23 @@ class DistributedParticles:
     def gid_all(self) -> np.ndarray:
         return np.concatenate([self.gid, self.halo.gid])
 
+    def ghost_values(self, values: np.ndarray) -> np.ndarray:
+        """Values of a per-particle quantity at the halo particles (collective).
+
+        ``values`` are this rank's owned values; the result is ordered like ``self.halo``.
+        Uses a ghosted PETSc Vec (its scatter is built on first use and kept).
+        """
+        if getattr(self, "_ghost_vec", None) is None:
+            self._ghost_vec = PETSc.Vec().createGhost(
+                self.halo.row.astype(PETSc.IntType), size=(self.n_local, self.n_global),
+                comm=self.comm)
+        v = self._ghost_vec
+        with v.localForm() as loc:
+            loc.getArray()[: self.n_local] = values
+        v.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        with v.localForm() as loc:
+            return loc.getArray(readonly=True)[self.n_local:].copy()
+
     def global_vector(self, values=None) -> PETSc.Vec:
         """A PETSc Vec in the row ordering (owned particles), optionally filled."""
         v = PETSc.Vec().createMPI((self.n_local, self.n_global), comm=self.comm)
