@@ -50,8 +50,10 @@ test:
 test-fast:
 	$(PY) -m pytest -q -m "not mpi and not slow" tests
 
+# the main job on the default embedded case: the paper's Example 1 infiltration column,
+# 5 days, on $(NP) ranks; writes out/demo/{run.h5,run.xdmf,probes.csv,summary.json}
 demo:
-	mpiexec -n $(NP) $(PY) -m mpi4py -m sphpetsc cases/demo.py -o out/demo
+	mpiexec -n $(NP) $(PY) -m mpi4py -m sphpetsc cases/infiltration_1d.py -o out/demo
 
 bench:
 	$(PY) bench/bench_operators.py

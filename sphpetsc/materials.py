@@ -249,7 +249,7 @@ class Material:
     def __init__(
         self,
         *,
-        soil: SoilModel,
+        soil: SoilModel | None,
         k_sat: ArrayLike,
         porosity: float,
         storage: float = 0.0,
@@ -257,8 +257,9 @@ class Material:
         dim: int | None = None,
         name: str = "",
     ) -> None:
-        if not isinstance(soil, SoilModel):
-            raise InvalidParameterError("soil", soil, "must be a sphpetsc.soils.SoilModel")
+        if soil is not None and not isinstance(soil, SoilModel):
+            raise InvalidParameterError(
+                "soil", soil, "must be a sphpetsc.soils.SoilModel, or None (always saturated)")
         if k_unit not in TIME_UNITS:
             valid = ", ".join(TIME_UNITS)
             raise InvalidParameterError("k_unit", k_unit, f"valid units are {valid}")
@@ -271,7 +272,7 @@ class Material:
         set_(self, "name", name)
         logger.debug(
             "material %r: soil %s, k_sat %s %s, n %g, C_l %g 1/m",
-            name, soil.name, self.k_sat.tolist(), k_unit, self.porosity, self.storage,
+            name, soil.name if soil else "saturated", self.k_sat.tolist(), k_unit, self.porosity, self.storage,
         )  # fmt: skip
 
     @property
@@ -297,6 +298,8 @@ class Material:
 
     def relative_permeability(self, h: ArrayLike) -> FloatArray:
         """:math:`k_r(h)` of the soil model (same shape as ``h``)."""
+        if self.soil is None:
+            return np.ones_like(np.asarray(h, dtype=float))
         return self.soil.relative_permeability(h)
 
     def permeability(self, h: ArrayLike) -> FloatArray:
@@ -313,10 +316,14 @@ class Material:
 
     def water_content(self, h: ArrayLike) -> FloatArray:
         r"""Volumetric water content :math:`\theta = n S_r(h)`."""
+        if self.soil is None:
+            return np.full_like(np.asarray(h, dtype=float), self.porosity)
         return self.porosity * self.soil.saturation(h)
 
     def moisture_capacity(self, h: ArrayLike) -> FloatArray:
         r"""Specific moisture :math:`C_s = n\,dS_r/dh` of eq. (30) (1/m)."""
+        if self.soil is None:
+            return np.zeros_like(np.asarray(h, dtype=float))
         return self.porosity * self.soil.dsaturation_dh(h)
 
     def seepage_storage(self, h: ArrayLike) -> FloatArray:

@@ -10,7 +10,7 @@ import pytest
 from mpiutil import mpirun
 
 ROOT = Path(__file__).resolve().parents[1]
-DEMO = str(ROOT / "cases" / "demo.py")
+DEMO = str(ROOT / "cases" / "operators_demo.py")
 
 
 def run(args, **kw):

@@ -10,7 +10,7 @@ Paper: Lian et al. (2021), Section 3.1-3.2, eqs. (37)-(39), (52).
 
 Run::
 
-    mpiexec -n 2 python -m mpi4py -m sphpetsc cases/demo.py -o out/demo [--n 100] [--jitter 0.2]
+    mpiexec -n 2 python -m mpi4py -m sphpetsc cases/operators_demo.py -o out/demo [--n 100] [--jitter 0.2]
 """
 
 import json

@@ -1,0 +1,131 @@
+"""Steady seepage through a rectangular dam (Muskat problem): the paper's Example 2 (Section 5.2).
+
+A homogeneous, isotropic dam 0 <= x <= L = 1.62 m on an impervious base z = 0. The dam is
+as high as the upstream water level, H1 = 3.22 m (the paper gives only the water level; its
+Fig. 13 draws the crest at that level). Boundary conditions (Section 4, Fig. 13):
+
+* upstream face x = 0: prescribed total head H = H1 on the real particles of the face (4a,
+  eq. 67);
+* downstream face x = L: prescribed H = H2 (0.48 m) for z <= H2, seepage face h <= 0 (4c,
+  eq. 71) above it;
+* crest z = H1: open boundary, also a seepage face (eq. 71 "holds for the entire geometric
+  boundary that opens to the atmosphere");
+* base z = 0: impervious (4d) — no particles beyond it; the free-surface band of the operators
+  (eq. 72 on D_surf < 0.95 particles) carries no flux through it.
+
+Soil: Table 1, Examples 2/3 (van Genuchten-Mualem, k_sat = 1 m/day, S_sat = 1, S_res =
+0.0625, g_a = 3.383 1/m, g_n = 1.3774, g_l = 1.25, n = 0.36), C_l from K_w = 2e6 kPa and
+K_s = E = 300 kPa (docs/soils.md: nu = 1/3, so K = E). Initially hydrostatic below a linear
+trial phreatic line from (0, H1) to (L, H2), h = z_line(x) - z (Section 4c); the explicit
+solver runs to ``t_end`` (days), by which the field is steady (docs/muskat.md shows how
+steadiness was checked). Exact reference: exit elevation 2.032 m for H2 = 0.48 m
+(Polubarinova-Kochina), discharge Q/K = (H1^2 - H2^2)/(2L) (Dupuit-Charny, exact).
+
+Run::
+
+    python -m sphpetsc cases/muskat_dam.py -o out/muskat [--dx 0.06] [--particles voronoi]
+        [--h2 0.48] [--t-end 3] [-seepage_cfl 0.1 -seepage_progress 10]
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sphpetsc.generators import ParticleSet, generate
+from sphpetsc.geometry import Domain
+from sphpetsc.materials import Material, skeleton_bulk_modulus, storage_coefficient
+from sphpetsc.seepage import ExplicitSolver, PrescribedHead, Scene, SeepageFace
+from sphpetsc.soils import from_name
+
+# ---- Parameters (Section 5.2, Table 1 Examples 2/3) -----------------------------------------
+LENGTH = 1.62  # m, dam length L
+H1 = 3.22  # m, upstream water level = dam height
+K_SAT = 1.0  # m/day
+SOIL = dict(S_sat=1.0, S_res=0.0625, g_a=3.383, g_n=1.3774, g_l=1.25)
+POROSITY = 0.36
+K_W = 2.0e6  # kPa, "elastic coefficient of pore fluid"
+E = 300.0  # kPa, Young's modulus; K_s = skeleton_bulk_modulus(E, 1/3) = E
+
+__all__ = ["setup", "muskat_particles", "muskat_scene", "trial_phreatic_line", "LENGTH", "H1"]
+
+
+def trial_phreatic_line(x: np.ndarray, h2: float) -> np.ndarray:
+    """The linear trial phreatic line of Fig. 13, from (0, H1) to (L, H2)."""
+    return H1 + (h2 - H1) * np.asarray(x, float) / LENGTH
+
+
+def muskat_particles(particles: str = "lattice", dx: float = 0.06, seed: int = 0) -> ParticleSet:
+    """The dam's particles: a square lattice of spacing ``dx`` or as many Lloyd-relaxed
+    Voronoi particles (15 iterations, Table 2) as the lattice would have."""
+    domain = Domain.rectangle(0.0, 0.0, LENGTH, H1)
+    if particles == "lattice":
+        return generate("lattice", domain, spacing=dx)
+    if particles == "voronoi":
+        n = int(round(LENGTH / dx)) * int(round(H1 / dx))
+        return generate("voronoi", domain, n=n, seed=seed, max_iter=15)
+    raise ValueError(f"unknown particle set {particles!r}; valid: lattice, voronoi")
+
+
+def muskat_boundaries(pset: ParticleSet, h2: float) -> dict[str, np.ndarray]:
+    """Disjoint boolean masks ``upstream``, ``downstream_pool``, ``downstream_seepage``,
+    ``crest`` from the generator's boundary tags (particles within 0.75 sqrt(V) of a side).
+
+    A particle tagged with two sides (a corner) goes to one mask only: the upstream face wins
+    over the crest (its head is prescribed), the downstream face over the crest, and the
+    face is split at z = H2 (pool: z <= H2, seepage face: z > H2), so no particle has both a
+    prescribed head and a seepage-face limit.
+    """
+    n = len(pset)
+    z = pset.points[:, 1]
+
+    def mask(name):
+        m = np.zeros(n, bool)
+        m[pset.tagged(name)] = True
+        return m
+
+    left, right, top = mask("left"), mask("right"), mask("top")
+    right &= ~left
+    return {
+        "upstream": left,
+        "downstream_pool": right & (z <= h2),
+        "downstream_seepage": right & (z > h2),
+        "crest": top & ~left & ~right,
+    }
+
+
+def muskat_scene(*, particles: str = "lattice", dx: float = 0.06, h2: float = 0.48,
+                 t_end: float = 3.0, out_every: float = 0.05, seed: int = 0,
+                 name: str = "muskat_dam") -> Scene:
+    """The Scene of Example 2 (see the module docstring); outputs every ``out_every`` day."""
+    if not 0.0 < h2 < H1:
+        raise ValueError(f"tail-water level h2 must lie in (0, {H1}), got {h2}")
+    # ---- Particles ----------------------------------------------------------------------------
+    pset = muskat_particles(particles, dx, seed)
+    # ---- Soil ---------------------------------------------------------------------------------
+    soil = from_name("van_genuchten_mualem", **SOIL)
+    storage = storage_coefficient(K_W, skeleton_bulk_modulus(E, 1.0 / 3.0), POROSITY)
+    material = Material(soil=soil, k_sat=K_SAT, porosity=POROSITY, storage=storage, dim=2,
+                        k_unit="m/day", name="Table 1, Examples 2/3")
+    n_out = max(1, int(round(t_end / out_every)))
+    scene = Scene(points=pset.points, volumes=pset.volumes, h=pset.h, name=name,
+                  boundaries=muskat_boundaries(pset, h2),
+                  initial=lambda x: trial_phreatic_line(x[:, 0], h2) - x[:, 1],
+                  output_times=np.linspace(0.0, t_end, n_out + 1)[1:])
+    scene.set_material(0, material)
+    # ---- Boundary conditions --------------------------------------------------------------------
+    scene.add_condition("upstream", PrescribedHead(H=H1))
+    scene.add_condition("downstream_pool", PrescribedHead(H=h2))
+    scene.add_condition("downstream_seepage", SeepageFace(h_max=0.0))
+    scene.add_condition("crest", SeepageFace(h_max=0.0))
+    return scene
+
+
+def setup(particles: str = "lattice", dx: float = 0.06, h2: float = 0.48, t_end: float = 3.0,
+          out_every: float = 0.05, seed: int = 0, scheme: str = "lian2021"):
+    """``particles`` lattice|voronoi, spacing ``dx`` (m), tail water ``h2`` (m), ``t_end`` and
+    output interval ``out_every`` (days), Voronoi ``seed``, second-derivative ``scheme``."""
+    # ---- Solver -------------------------------------------------------------------------------
+    scene = muskat_scene(particles=particles, dx=dx, h2=h2, t_end=t_end, out_every=out_every,
+                         seed=seed)
+    # ---- Output: every out_every day, h, H, Sr, k, q (sphpetsc.io) ----------------------------
+    return ExplicitSolver(scene, scheme=scheme)

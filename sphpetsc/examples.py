@@ -1,0 +1,45 @@
+"""Scenes of the paper's examples, shared by the case files, the tests and the benchmarks."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .materials import Material, storage_coefficient
+from .seepage import Flux, PrescribedHead, Scene
+from .soils import from_name
+
+__all__ = ["TABLE3", "example1_column"]
+
+#: Table 3 of the paper (Example 1): Gardner soil, permeability in m/day, moduli in kPa.
+TABLE3 = dict(height=3.0, k_sat=1.0, alpha=2.0, S_sat=1.0, S_res=0.23, porosity=0.4,
+              K_w=2.0e6, K_s=2.0e5)
+
+
+def example1_column(*, q: float, dx: float = 0.02, t_end: float = 5.0, n_out: int = 10,
+                    output_times=None, name: str = "example1") -> Scene:
+    """The paper's Example 1 (Section 5.1): a 3 m Gardner-soil column over a water table.
+
+    Particles every ``dx`` from z = 0 to z = 3 m, plus three layers of prescribed-head
+    boundary particles below the water table (H = 0, Section 4a); initially h = -z
+    (equilibrium with the water table); from t = 0 a flux ``q`` (m/day, > 0 infiltration,
+    < 0 evaporation) at the top particle, with the ponding switch (h <= 0).
+    """
+    p = TABLE3
+    # ---- Particles ----------------------------------------------------------------------------
+    z = dx * np.arange(-3, int(round(p["height"] / dx)) + 1)
+    # ---- Soil ---------------------------------------------------------------------------------
+    soil = from_name("gardner", S_sat=p["S_sat"], S_res=p["S_res"], alpha=p["alpha"])
+    material = Material(soil=soil, k_sat=p["k_sat"], porosity=p["porosity"], dim=1,
+                        storage=storage_coefficient(p["K_w"], p["K_s"], p["porosity"]),
+                        k_unit="m/day", name="Table 3")
+    scene = Scene(points=z[:, None], volumes=dx, h=1.3 * dx, name=name,
+                  boundaries={"water_table": z <= 0.5 * dx, "top": z >= p["height"] - 0.5 * dx},
+                  initial=lambda x: -x[:, -1],
+                  output_times=(np.linspace(0.0, t_end, n_out + 1)[1:] if output_times is None
+                                else np.asarray(output_times, float)),
+                  probes={"surface": [p["height"]], "mid": [p["height"] / 2]})
+    scene.set_material(0, material)
+    # ---- Boundary conditions --------------------------------------------------------------------
+    scene.add_condition("water_table", PrescribedHead(H=0.0))
+    scene.add_condition("top", Flux(q=q, ponding=True))
+    return scene
