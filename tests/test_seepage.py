@@ -143,3 +143,113 @@ def test_infiltration_same_on_1_and_2_ranks(tmp_path):
         np.testing.assert_allclose(r2.field("h", t), r1.field("h", t), rtol=0, atol=1e-11)
     assert r2.summary["partition"]["ranks"] == 2
     assert r1.summary["steps"] == r2.summary["steps"]
+
+
+def _column(n=31, length=1.5, **kw):
+    z = np.linspace(0, length, n)
+    dx = z[1] - z[0]
+    return z, dict(points=z[:, None], volumes=dx, h=1.3 * dx, **kw)
+
+
+def _soil_material(**kw):
+    from sphpetsc.soils import from_name
+    return Material(soil=from_name("gardner", S_sat=1.0, S_res=0.23, alpha=2.0), k_sat=1.0,
+                    porosity=0.4, storage=3e-5, dim=1, **kw)
+
+
+def test_mirror_layers_make_an_impervious_bottom():
+    """Eq. (74): all infiltrated water stays in a column whose base is mirrored."""
+    z, args = _column()
+    dx = z[1] - z[0]
+    zl = np.concatenate([-dx * np.arange(1, 4), z])
+    mirror = np.full(len(zl), -1)
+    mirror[:3] = 3  # the three layers below mirror the bottom soil particle (index 3)
+    sc = Scene(points=zl[:, None], volumes=dx, h=1.3 * dx, mirror=mirror,
+               boundaries={"top": zl > z[-1] - dx / 2}, initial=lambda x: -1.0 - 0 * x[:, 0],
+               output_times=[0.1, 0.2])
+    sc.set_material(0, _soil_material())
+    sc.add_condition("top", "flux", q=0.05)
+    sim = ExplicitSolver(sc)
+    s = sim.run(None)
+    rec = s["water_balance"][-1]
+    assert "mirror_boundary" in s["active_effects"]
+    assert rec["boundary_in"] == 0.0
+    # eq. (74) links each layer particle to ONE soil particle, so the other soil particles
+    # within its support still see a head difference: measured 2.3 % of the water leaks into
+    # the layers. The natural boundary (no particles beyond, conservative surface band) is
+    # exactly impervious: the balance then holds to the time-discretisation error.
+    leak = abs(rec["storage_change"] - 0.05 * 0.2) / (0.05 * 0.2)
+    assert 1e-3 < leak < 0.05
+    nat = Scene(points=z[:, None], volumes=dx, h=1.3 * dx, boundaries={"top": z > z[-1] - dx / 2},
+                initial=lambda x: -1.0 - 0 * x[:, 0], output_times=[0.1, 0.2])
+    nat.set_material(0, _soil_material())
+    nat.add_condition("top", "flux", q=0.05)
+    rn = ExplicitSolver(nat).run(None)["water_balance"][-1]
+    nat_err = abs(rn["storage_change"] - 0.05 * 0.2) / (0.05 * 0.2)
+    assert nat_err < 3e-3 and nat_err < leak / 5  # measured 1.6e-3 (explicit step, s(h) curved)
+
+
+def test_interface_cut_stops_flow_across_it():
+    z, args = _column()
+    from sphpetsc.seepage import equilibrium
+
+    sc = Scene(**args, boundaries={"top": z > z[-1] - 0.01}, initial=equilibrium(-1.0),
+               output_times=[0.2], interfaces=lambda xi, xj: (xi[:, 0] - 0.775) * (xj[:, 0] - 0.775)
+               < 0)
+    sc.set_material(0, _soil_material())
+    sc.add_condition("top", Flux(q=0.05))
+    sim = ExplicitSolver(sc)
+    sim.run(None)
+    below = sim.p.x[:, 0] < 0.775
+    assert "interface_cut" in sim.effects
+    h0 = -1.0 - sim.p.x[:, 0]  # equilibrium: nothing moves unless water comes through
+    np.testing.assert_allclose(sim.h_final[below], h0[below], rtol=0, atol=1e-12)
+    assert np.all(sim.h_final[~below] > h0[~below])
+
+
+def test_harmonic_averaging_is_an_option_and_differs():
+    outs = {}
+    for avg in ("arithmetic", "harmonic"):
+        sc = example1_column(q=0.1, dx=0.05, t_end=0.2, n_out=1)
+        sim = ExplicitSolver(sc, averaging=avg)
+        s = sim.run(None)
+        outs[avg] = sim.h_final
+        assert np.isfinite(sim.h_final).all()
+    assert "harmonic_mean" in s["active_effects"]
+    assert np.abs(outs["harmonic"] - outs["arithmetic"]).max() > 1e-4
+
+
+def test_unknown_condition_name_lists_valid_ones():
+    sc = _scene()
+    with pytest.raises(InputError, match="seepage_face"):
+        sc.add_condition("top", "drain", q=1)
+
+
+def test_discharge_eq60_is_darcy_for_a_linear_head():
+    z, args = _column(n=21, length=1.0)
+    sc = Scene(**args, boundaries={"left": z < 0.01, "right": z > 0.99}, gravity=False,
+               initial=lambda x: 2.0 - 1.5 * x[:, 0], output_times=[1e-3])
+    sc.set_material(0, Material(soil=None, k_sat=3.0, porosity=0.3, storage=1e-3, dim=1))
+    sc.add_condition("left", PrescribedHead(pressure_head=2.0))
+    sc.add_condition("right", PrescribedHead(pressure_head=0.5))
+    pb = ExplicitSolver(sc).pb
+    q = pb.discharge(pb.state(2.0 - 1.5 * pb.p.x[:, 0]))
+    np.testing.assert_allclose(q[:, 0], 3.0 * 1.5, rtol=1e-10)  # q = -k dH/dx everywhere
+
+
+def test_petsc_explicit_ts_types_work(tmp_path):
+    import petsc4py  # noqa: F401
+    from petsc4py import PETSc
+
+    ref = ExplicitSolver(example1_column(q=0.1, dx=0.05, t_end=0.1, n_out=1))
+    ref.run(None)
+    opts = PETSc.Options()
+    opts["ts_type"] = "rk"
+    try:
+        sim = ExplicitSolver(example1_column(q=0.1, dx=0.05, t_end=0.1, n_out=1))
+        s = sim.run(None)
+    finally:
+        del opts["ts_type"]
+    assert s["integrator"] == "rk"
+    assert np.abs(sim.h_final - ref.h_final).max() < 5e-3
+    assert s["water_balance_error"] < 5e-3
