@@ -551,6 +551,7 @@ class SeepageProblem:
             ao = PETSc.AO().createBasic(p.gid.astype(PETSc.IntType), p.rows.astype(
                 PETSc.IntType), comm=comm)
             src_rows = ao.app2petsc(link[self.mirror].astype(PETSc.IntType))
+            self.mirror_link_rows = np.asarray(src_rows, dtype=np.int64)
             self._mirror_buf = PETSc.Vec().createSeq(int(self.mirror.sum()))
             is_from = PETSc.IS().createGeneral(src_rows, comm=PETSc.COMM_SELF)
             self._mirror_scatter = PETSc.Scatter().create(

@@ -1,0 +1,373 @@
+"""Implicit (backward Euler) seepage solvers: Picard, modified Picard, Newton — by options.
+
+One SNES solves each backward-Euler step of the discretised problem
+(:class:`sphpetsc.seepage.SeepageProblem`) for the new pressure head. Two residual forms and
+two Jacobians give the classical schemes:
+
+=================  =======================================================================
+``-seepage_form``  residual at free particles
+=================  =======================================================================
+``h``              :math:`F_i = \\tilde C_i(h)\\,(h_i - h_i^n)/\\Delta t - [\\nabla\\cdot(k\\nabla H)]_i
+                   - s_i` (the pressure-head form, eq. 29)
+``mixed``          :math:`F_i = (\\theta_i(h) - \\theta_i(h^n))/\\Delta t - [\\nabla\\cdot(k\\nabla H)]_i
+                   - s_i` with :math:`\\theta = nS_r + C_l h` (mass-conservative, Celia et al. 1990)
+=================  =======================================================================
+
+``-seepage_jacobian picard`` uses the lagged matrix :math:`P = \\operatorname{diag}(\\tilde C/\\Delta t)
+- A(k)`, with :math:`A(k)` the Picard matrix of eq. (57) built from the constant operator
+Mats by diagonal scalings (DESIGN.md); ``newton`` adds :math:`-\\partial(A(k)H)/\\partial k \\cdot
+dk/dh`. A Newton-type SNES with the Picard matrix *is* the Picard iteration (h form) or the
+modified Picard iteration of Celia, Bouloutas & Zarba (1990) (mixed form):
+:math:`P\\,\\delta = -F(h^k)`. Names: ``-seepage_method picard|modified-picard|newton`` set the
+pair (h, picard) | (mixed, picard) | (mixed, newton); SNES/KSP/PC options work as usual
+(``-snes_type``, ``-snes_linesearch_type``, ``-ksp_type``, ``-pc_type gamg|hypre|lu``).
+
+Switching boundaries (seepage face, ponding, spring) use an active set within the step: a
+particle whose head exceeds its limit becomes a prescribed-head particle at the limit; an
+active particle is released when water would flow *into* the domain through it (its
+residual as a free particle is positive: it would rise above the limit). The step is
+re-solved until the set no longer changes (at most ``-seepage_active_set_its``, 10).
+
+Time step: adaptive — grows by ``-seepage_dt_grow`` (1.5) when SNES converges in fewer than
+``-seepage_easy_its`` (4) iterations, is cut by ``-seepage_dt_cut`` (0.5) and the step retried
+when SNES or KSP diverges (at most ``-seepage_max_retries`` times, then a SolverError), never
+steps past an output time, and is bounded by ``-seepage_dt_max``. Every rejection is counted.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import numpy as np
+from petsc4py import PETSc
+
+from .errors import InputError, SolverError
+from .seepage import RunRecorder, Scene, SeepageProblem
+
+__all__ = ["ImplicitSolver", "METHODS"]
+
+log = logging.getLogger(__name__)
+
+METHODS = {"picard": ("h", "picard"), "modified-picard": ("mixed", "picard"),
+           "newton": ("mixed", "newton")}
+
+_EV_RES = PETSc.Log.Event("implicit_residual")
+_EV_JAC = PETSc.Log.Event("implicit_jacobian")
+_EV_STEP = PETSc.Log.Event("implicit_step")
+
+_SUBSET = PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN
+
+
+class ImplicitSolver:
+    """Backward-Euler time stepping with SNES (see the module docstring for options)."""
+
+    def __init__(self, scene: Scene | SeepageProblem, *, comm=None, method: str = "newton",
+                 dt0: float | None = None, dt_max: float | None = None, **kw):
+        self.pb = pb = scene if isinstance(scene, SeepageProblem) else SeepageProblem(
+            scene, comm=comm, **kw)
+        opts = PETSc.Options("seepage_")
+        self.method = opts.getString("method", method)
+        if self.method not in METHODS:
+            raise InputError(f"unknown implicit method {self.method!r}; valid: "
+                             f"{', '.join(METHODS)}")
+        form, jac = METHODS[self.method]
+        self.form = opts.getString("form", form)
+        self.jacobian = opts.getString("jacobian", jac)
+        if self.form not in ("h", "mixed") or self.jacobian not in ("picard", "newton"):
+            raise InputError("-seepage_form must be h|mixed and -seepage_jacobian picard|newton")
+        times = np.asarray(pb.scene.output_times, float)
+        self.dt0 = opts.getReal("dt0", dt0 if dt0 is not None else times[0] / 10.0)
+        self.dt_max = opts.getReal("dt_max", dt_max if dt_max is not None else np.inf)
+        self.grow = opts.getReal("dt_grow", 1.5)
+        self.cut = opts.getReal("dt_cut", 0.5)
+        self.easy = opts.getInt("easy_its", 4)
+        self.max_retries = opts.getInt("max_retries", 12)
+        self.active_its = opts.getInt("active_set_its", 10)
+        self.progress_every = opts.getReal("progress", 5.0)
+        self.scene, self.p, self.comm = pb.scene, pb.p, pb.comm
+        self._setup_snes()
+
+    # ---- set-up ------------------------------------------------------------------------------
+    def _setup_snes(self):
+        pb, p = self.pb, self.p
+        self.J = pb.ops.G[0].duplicate(copy=False)  # pattern: all pairs + diagonal
+        self.J.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
+        self.J.setOption(PETSc.Mat.Option.KEEP_NONZERO_PATTERN, True)  # zeroRows keeps it
+        self._Wtmp = {c: pb.ops.W[c].duplicate(copy=True) for c in pb.ops.components}
+        self._Gtmp = pb.ops.G[0].duplicate(copy=True)
+        snes = PETSc.SNES().create(comm=self.comm)
+        snes.setFunction(self._residual, p.global_vector())
+        snes.setJacobian(self._jacobian, self.J, self.J)
+        snes.setTolerances(rtol=1e-10, atol=1e-10, max_it=50)
+        ls_default = "basic" if self.jacobian == "picard" else "bt"
+        snes.setType("newtonls")
+        opts = PETSc.Options()
+        if not opts.hasName("snes_linesearch_type"):  # default in code, command line wins
+            # (petsc4py 3.18 has no SNESLineSearch object: set the default as an option)
+            opts["snes_linesearch_type"] = ls_default
+            self._ls_default_set = True
+        snes.getKSP().setType("gmres")
+        snes.getKSP().getPC().setType("bjacobi" if self.comm.size > 1 else "ilu")
+        snes.getKSP().setTolerances(rtol=1e-10)
+        snes.setFromOptions()
+        if getattr(self, "_ls_default_set", False):
+            del opts["snes_linesearch_type"]
+        self.snes = snes
+        self._x = p.global_vector()
+        self._work = [p.global_vector() for _ in range(4)]
+        # per-step data
+        self.h_old = None
+        self.theta_old = None
+        self.dt = None
+        self.t_new = None
+        self.active = np.zeros(p.n_local, bool)  # switching-boundary particles held at limit
+        self.active_value = np.zeros(p.n_local)
+        self.linear_its = 0
+
+    # ---- residual ----------------------------------------------------------------------------
+    def _free_residual(self, h: np.ndarray) -> np.ndarray:
+        """Residual of every owned particle as a free particle (before BC rows)."""
+        pb = self.pb
+        st = pb.state(h.copy())
+        div = pb.divergence(st, self._work[0]).getArray(readonly=True).copy()
+        src = pb.sources(self.t_new)
+        if self.form == "mixed":
+            acc = (st.water - self.theta_old) / self.dt
+        else:
+            acc = st.C * (h - self.h_old) / self.dt
+        self._last_div = div
+        self._last_state = st
+        return acc - div - src
+
+    def _residual(self, snes, x: PETSc.Vec, f: PETSc.Vec):
+        with _EV_RES:
+            pb = self.pb
+            h = x.getArray(readonly=True)
+            r = self._free_residual(h)
+            # prescribed heads, active switching boundaries, mirrors: algebraic rows
+            hb = h.copy()
+            pb.fixed_values(self.t_new, hb)
+            fixed = pb.fixed & ~pb.mirror
+            r[fixed] = h[fixed] - hb[fixed]
+            a = self.active
+            r[a] = h[a] - self.active_value[a]
+            if pb.mirror.any():
+                st = self._last_state  # mirror H already copied by divergence()
+                m = pb.mirror
+                r[m] = (h[m] + pb.gravity_z[m]) - st.H[m]
+            f.getArray()[:] = r
+
+    # ---- Jacobian ----------------------------------------------------------------------------
+    def _jacobian(self, snes, x: PETSc.Vec, J: PETSc.Mat, P: PETSc.Mat):
+        with _EV_JAC:
+            pb, p = self.pb, self.p
+            h = x.getArray(readonly=True)
+            st = pb.state(h.copy(), derivatives=self.jacobian == "newton")
+            pb._mirror(st, pb._H)
+            P.zeroEntries()
+            kvec, diag, tmp = self._work[1], self._work[2], self._work[3]
+            diag.set(0.0)
+            Hv = pb._H
+            Hv.getArray()[:] = st.H
+            corr_mask = pb.correct.getArray(readonly=True)
+            b = [np.zeros(p.n_local) for _ in range(p.dim)]
+            for c in pb.ops.components:
+                fac = 1.0 if c[0] == c[1] else 2.0
+                ksat_c = pb.ksat[:, c[0], c[1]]
+                kc = st.kr * ksat_c
+                kvec.getArray()[:] = kc
+                W = pb.ops.W[c]
+                Wt = self._Wtmp[c]
+                # -0.5 [diag(k) W + W diag(k)] ; diagonal +0.5 (k W1 + W k)
+                W.copy(Wt, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+                Wt.diagonalScale(kvec, None)
+                P.axpy(-0.5 * fac, Wt, structure=_SUBSET)
+                W.copy(Wt, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+                Wt.diagonalScale(None, kvec)
+                P.axpy(-0.5 * fac, Wt, structure=_SUBSET)
+                W.mult(kvec, tmp)
+                d = 0.5 * fac * (kc * pb.ops.rowsum[c].getArray(readonly=True)
+                                 + tmp.getArray(readonly=True))
+                diag.getArray()[:] += d
+                if pb.ops.corr[c] is not None:
+                    for m in range(p.dim):
+                        b[m] += fac * kc * pb.ops.corr[c][m].getArray(readonly=True) * corr_mask
+                if self.jacobian == "newton":
+                    self._newton_k_terms(c, fac, st, ksat_c, Hv, P, diag, corr_mask)
+            if pb.ops.corr[pb.ops.components[0]] is not None:
+                for m in range(p.dim):
+                    pb.ops.G[m].copy(self._Gtmp, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+                    tmp.getArray()[:] = b[m]
+                    self._Gtmp.diagonalScale(tmp, None)
+                    P.axpy(1.0, self._Gtmp, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+            acc = st.C / self.dt
+            if self.form == "h" and self.jacobian == "newton":
+                acc = acc + (st.dC if st.dC is not None else 0.0) * (h - self.h_old) / self.dt
+            diag.getArray()[:] += acc
+            P.setDiagonal(diag, addv=PETSc.InsertMode.ADD_VALUES)
+            P.assemble()
+            # algebraic rows
+            rows = np.flatnonzero((pb.fixed & ~pb.mirror) | self.active | pb.mirror)
+            P.zeroRows((p.rows[rows]).astype(PETSc.IntType), diag=1.0)
+            if pb.mirror.any():
+                # d(H_v - H_k)/dh_k = -1 (H_k = h_k + z_k); the link is a neighbour, in pattern
+                for v, k in zip(p.rows[pb.mirror], pb.mirror_link_rows):
+                    P.setValue(int(v), int(k), -1.0, addv=PETSc.InsertMode.INSERT_VALUES)
+                P.assemble()
+            if J != P:
+                J.assemble()
+        return True
+
+    def _newton_k_terms(self, c, fac, st, ksat_c, Hv, P, diag, corr_mask):
+        """-d(div)/dk · dk/dh for component c (see DESIGN.md's operator algebra).
+
+        d div_i / d k_j = 0.5 [delta_ij ((WH)_i - H_i (W1)_i) + W_ij H_j - H_i W_ij]
+                          - delta_ij c_i . (G H)_i ;   times dk_j/dh_j = k_sat dk_r/dh.
+        """
+        pb, p = self.pb, self.p
+        dk = st.dkr * ksat_c
+        W = pb.ops.W[c]
+        Wt = self._Wtmp[c]
+        tmp, kvec = self._work[3], self._work[1]
+        W.mult(Hv, tmp)
+        H = st.H
+        dd = 0.5 * (tmp.getArray(readonly=True) - H * pb.ops.rowsum[c].getArray(readonly=True))
+        if pb.ops.corr[c] is not None:
+            for m in range(p.dim):
+                g = pb.gradient(Hv, m)
+                dd = dd - pb.ops.corr[c][m].getArray(readonly=True) * g * corr_mask
+        diag.getArray()[:] += -fac * dd * dk
+        # off-diagonal: -0.5 fac (W diag(H dk) - diag(H) W diag(dk))
+        kvec.getArray()[:] = H * dk
+        W.copy(Wt, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+        Wt.diagonalScale(None, kvec)
+        P.axpy(-0.5 * fac, Wt, structure=_SUBSET)
+        kvec.getArray()[:] = dk
+        tmp.getArray()[:] = H
+        W.copy(Wt, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+        Wt.diagonalScale(tmp, kvec)
+        P.axpy(0.5 * fac, Wt, structure=_SUBSET)
+
+    # ---- one step with the active set ---------------------------------------------------------
+    def _solve_step(self, h0: np.ndarray) -> tuple[bool, int, int, str]:
+        """Solve the step from h0 (initial guess); returns (ok, snes its, ksp its, reason)."""
+        pb = self.pb
+        x = self._x
+        x.getArray()[:] = h0
+        total_its = total_lin = 0
+        limits = pb.limits()
+        self.active[:] = False
+        for _ in range(self.active_its):
+            self.snes.solve(None, x)
+            reason = self.snes.getConvergedReason()
+            total_its += self.snes.getIterationNumber()
+            total_lin += self.snes.getLinearSolveIterations()
+            if reason <= 0:
+                return False, total_its, total_lin, str(reason)
+            h = x.getArray(readonly=True)
+            if not np.isfinite(h).all():
+                return False, total_its, total_lin, "non-finite"
+            changed = 0
+            r_free = self._free_residual(h)
+            for idx, upper, _key in limits:
+                lim = upper(self.t_new)
+                over = (~self.active[idx]) & (h[idx] > lim + 1e-12)
+                # release: as a free particle the head would drop (residual > 0 means the
+                # free equation wants less water: it accepts outflow only) — keep while r < 0
+                release = self.active[idx] & (r_free[idx] > 0)
+                self.active[idx[over]] = True
+                self.active_value[idx[over]] = lim[over]
+                self.active[idx[release]] = False
+                changed += int(over.sum() + release.sum())
+            if not self.comm.allreduce(changed):
+                return True, total_its, total_lin, str(reason)
+        return True, total_its, total_lin, "active-set-not-settled"
+
+    # ---- run ----------------------------------------------------------------------------------
+    def run(self, outdir=None, *, t_end: float | None = None) -> dict:
+        pb, sc, comm = self.pb, self.scene, self.comm
+        times = np.asarray(sc.output_times, float)
+        t_end = times[-1] if t_end is None else t_end
+        h = sc.initial(self.p.x).astype(float)
+        h[pb.mirror] = 0.0
+        pb.fixed_values(0.0, h)
+        rec = RunRecorder(pb, outdir, h)
+        pb.apply_limits(0.0, h, rec.balance)
+        rec.storage0 = pb.storage(h)
+        t, dt = 0.0, self.dt0
+        steps = rejected = nonlinear = linear = 0
+        next_out = 0
+        wall0 = time.perf_counter()
+        last_print = 0.0
+        while next_out < len(times) and times[next_out] <= 0.0:
+            rec.output(float(times[next_out]), h)
+            next_out += 1
+        while t < t_end * (1 - 1e-12):
+            dt = min(dt, self.dt_max)
+            if next_out < len(times):
+                dt = min(dt, times[next_out] - t)
+            retries = 0
+            while True:
+                self.h_old = h.copy()
+                self.theta_old = pb.state(h.copy()).water
+                self.dt, self.t_new = dt, t + dt
+                with _EV_STEP:
+                    ok, its, lin, reason = self._solve_step(h)
+                nonlinear += its
+                linear += lin
+                if ok:
+                    break
+                rejected += 1
+                retries += 1
+                if retries > self.max_retries:
+                    raise SolverError(
+                        f"implicit step at t = {t:g} {sc.time_unit} failed {retries} times "
+                        f"(last dt = {dt:.3g}, SNES reason {reason}); last good output kept")
+                log.info("step rejected at t = %g (dt = %.3g, reason %s): cutting dt", t, dt,
+                         reason)
+                dt *= self.cut
+            h_new = self._x.getArray(readonly=True).copy()
+            # book the boundary exchange of the step (backward Euler: end-of-step rates)
+            r = self._free_residual(h_new)
+            V = self.p.volume
+            fixed = pb.fixed & ~pb.mirror
+            # water entering through prescribed-head particles = what their free residual
+            # says they would have to lose: -sum V (div)  (their storage is not counted)
+            rec.balance["boundary_in"] += -comm.allreduce(
+                float((V * self._last_div)[fixed].sum())) * dt
+            rec.balance["flux_in"] += pb.boundary_inflow_rate(self.t_new) * dt
+            for idx, _upper, key in pb.limits():
+                act = idx[self.active[idx]]
+                # a held particle stores what its free equation allows; the rest (-r) leaves
+                rec.balance[key] += comm.allreduce(float((-V[act] * r[act]).sum())) * dt
+            h = h_new
+            t = self.t_new
+            steps += 1
+            if its <= self.easy:
+                dt *= self.grow
+            pb.check_finite(h, steps, t)
+            while next_out < len(times) and t >= times[next_out] * (1 - 1e-12):
+                rec.output(float(times[next_out]), h)
+                next_out += 1
+            wall = time.perf_counter() - wall0
+            if comm.rank == 0 and wall - last_print >= self.progress_every:
+                last_print = wall
+                print(f"[sphpetsc] t = {t:.6g} {sc.time_unit}  dt = {dt:.3g}  steps = {steps}  "
+                      f"rejected = {rejected}  snes its = {nonlinear}  ksp its = {linear}  "
+                      f"wall = {wall:.1f} s", flush=True)
+        wall = time.perf_counter() - wall0
+        summary = {
+            "case": sc.name, "time_unit": sc.time_unit, "integrator": "beuler",
+            "method": self.method, "form": self.form, "jacobian": self.jacobian,
+            "snes_type": self.snes.getType(), "ksp_type": self.snes.getKSP().getType(),
+            "pc_type": self.snes.getKSP().getPC().getType(),
+            "scheme": pb.scheme, "kernel": pb.kernel, "averaging": pb.averaging,
+            "wall_time": wall, "steps": steps, "rejected_steps": rejected,
+            "nonlinear_iterations": nonlinear, "linear_iterations": linear,
+            "active_effects": pb.effects, "partition": self.p.summary(),
+        }
+        rec.close(summary)
+        self.h_final = h
+        self.summary = summary
+        return summary

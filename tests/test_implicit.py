@@ -1,0 +1,118 @@
+"""Implicit solvers: Jacobian vs finite differences, 1D verification, balance, recovery."""
+
+import numpy as np
+import pytest
+from petsc4py import PETSc
+
+from sphpetsc.analytic import example1_pressure_head
+from sphpetsc.errors import InputError
+from sphpetsc.examples import example1_column
+from sphpetsc.implicit import ImplicitSolver
+from sphpetsc.materials import Material, permeability_tensor
+from sphpetsc.seepage import Scene
+from sphpetsc.soils import from_name
+
+
+def _fd_jacobian(sim, h, eps=1e-7):
+    n = len(h)
+    x = sim.p.global_vector(h)
+    f0 = sim.p.global_vector()
+    sim._residual(None, x, f0)
+    F0 = f0.getArray().copy()
+    J = np.zeros((n, n))
+    for j in range(n):
+        hp = h.copy()
+        hp[j] += eps
+        sim._residual(None, sim.p.global_vector(hp), f0)
+        J[:, j] = (f0.getArray() - F0) / eps
+    return J
+
+
+def _assembled(sim, h):
+    x = sim.p.global_vector(h)
+    sim._jacobian(None, x, sim.J, sim.J)
+    n = len(h)
+    dense = np.zeros((n, n))
+    for i in range(n):
+        cols, vals = sim.J.getRow(i)
+        dense[i, cols] = vals
+    return dense
+
+
+@pytest.mark.parametrize("aniso", [False, True])
+def test_newton_jacobian_matches_finite_differences(aniso):
+    """The analytic Jacobian (incl. dk/dh and the eq. 57 correction) vs FD of the residual."""
+    rng = np.random.default_rng(0)
+    x = rng.uniform(0, 1, (60, 2))
+    soil = from_name("van_genuchten_mualem", S_sat=1.0, S_res=0.02, g_a=2.24, g_n=2.286, g_l=0.5)
+    k = permeability_tensor(1.0, 0.3, 30.0) if aniso else 1.0
+    sc = Scene(points=x, volumes=1 / 60, h=1.3 * np.sqrt(1 / 60) * 1.3,
+               boundaries={"top": x[:, 1] > 0.9}, initial=lambda p: -1 - p[:, 1],
+               output_times=[0.1])
+    sc.set_material(0, Material(soil=soil, k_sat=k, porosity=0.36, storage=1e-3, dim=2))
+    sim = ImplicitSolver(sc, method="newton")
+    h = -1.0 - x[:, 1] + 0.3 * np.sin(5 * x[:, 0])
+    sim.h_old = h - 0.05
+    sim.theta_old = sim.pb.state(sim.h_old.copy()).water
+    sim.dt, sim.t_new = 0.01, 0.01
+    Ja = _assembled(sim, h)
+    Jf = _fd_jacobian(sim, h)
+    assert np.abs(Ja - Jf).max() < 1e-5 * np.abs(Jf).max()
+    if aniso:
+        assert (0, 1) in sim.pb.ops.W
+
+
+METHODS = ["picard", "modified-picard", "newton"]
+
+
+@pytest.fixture(scope="module")
+def runs():
+    out = {}
+    for m in METHODS:
+        sim = ImplicitSolver(example1_column(q=0.1, dx=0.05, t_end=1.0, n_out=5), method=m,
+                             dt0=1e-3, dt_max=0.02)
+        s = sim.run(None)
+        z = sim.p.x[:, 0]
+        err = np.abs(sim.h_final - example1_pressure_head(z, 1.0, case="infiltration"))[z >= 0]
+        out[m] = (s, err.max())
+    return out
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_implicit_infiltration_matches_srivastava_yeh(runs, method):
+    s, err = runs[method]
+    assert err < 6e-3  # dx = 0.05 m, dt <= 0.02 day: measured 3.3e-3 .. 4.7e-3
+    assert s["steps"] > 0 and s["nonlinear_iterations"] >= s["steps"]
+    assert s["method"] == method
+
+
+def test_mixed_form_conserves_water(runs):
+    # the modified Picard / Newton mixed form: balance to solver tolerance (issue: < 1e-6)
+    assert runs["modified-picard"][0]["water_balance_error"] < 1e-10  # measured 3e-14
+    assert runs["newton"][0]["water_balance_error"] < 1e-10  # measured 2.5e-12
+    # the h form is not conservative in time: measured 1.8e-3
+    assert runs["picard"][0]["water_balance_error"] > 1e-5
+
+
+def test_newton_needs_fewer_iterations_than_picard(runs):
+    assert runs["newton"][0]["nonlinear_iterations"] < \
+        runs["modified-picard"][0]["nonlinear_iterations"] / 3
+
+
+def test_oversized_first_step_is_cut_and_recovered():
+    opts = PETSc.Options()
+    opts["snes_max_it"] = 6
+    try:
+        sim = ImplicitSolver(example1_column(q=0.1, dx=0.05, t_end=0.5, n_out=1),
+                             method="modified-picard", dt0=0.5)
+        s = sim.run(None)
+    finally:
+        del opts["snes_max_it"]
+    assert s["rejected_steps"] >= 1
+    assert np.isfinite(sim.h_final).all()
+    assert s["water_balance_error"] < 1e-8
+
+
+def test_unknown_method_is_refused():
+    with pytest.raises(InputError, match="modified-picard"):
+        ImplicitSolver(example1_column(q=0.1, dx=0.1, t_end=0.1, n_out=1), method="euler")
