@@ -10,11 +10,11 @@ Run::
 """
 
 from sphpetsc.examples import example1_column
-from sphpetsc.seepage import ExplicitSolver
+from sphpetsc.solvers import make_solver
 
 
 def setup(dx: float = 0.02, t_end: float = 5.0, n_out: int = 10, q: float = -0.002,
           scheme: str = "lian2021"):
     """Evaporation q (m/day, negative) at the top; dx particle spacing (m); t_end in days."""
     scene = example1_column(q=q, dx=dx, t_end=t_end, n_out=n_out, name="evaporation_1d")
-    return ExplicitSolver(scene, scheme=scheme)
+    return make_solver(scene, scheme=scheme)  # explicit by default; -seepage_integrator

@@ -9,14 +9,16 @@ Run::
 
     python -m sphpetsc cases/infiltration_1d.py -o out/infiltration_1d [--dx 0.02] [--t-end 5]
         [--scheme lian2021|espanol-revenga|consistent] [-seepage_cfl 0.1]
+        [-seepage_integrator implicit -seepage_method newton|picard|modified-picard
+         -snes_monitor -ksp_type cg -pc_type gamg]
 """
 
 from sphpetsc.examples import example1_column
-from sphpetsc.seepage import ExplicitSolver
+from sphpetsc.solvers import make_solver
 
 
 def setup(dx: float = 0.02, t_end: float = 5.0, n_out: int = 10, q: float = 0.1,
           scheme: str = "lian2021"):
     """Infiltration q (m/day) into the column; dx particle spacing (m); t_end in days."""
     scene = example1_column(q=q, dx=dx, t_end=t_end, n_out=n_out, name="infiltration_1d")
-    return ExplicitSolver(scene, scheme=scheme)
+    return make_solver(scene, scheme=scheme)  # explicit by default; -seepage_integrator
