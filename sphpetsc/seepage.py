@@ -71,6 +71,16 @@ def _as_function(value) -> Callable[[float], float]:
     return value if callable(value) else (lambda t, v=float(value): v)
 
 
+def _n_args(fn) -> int:
+    import inspect
+
+    try:
+        return len([p for p in inspect.signature(fn).parameters.values()
+                    if p.default is inspect.Parameter.empty])
+    except (TypeError, ValueError):
+        return 1
+
+
 # ----------------------------------------------------------------------------------------------
 # initial conditions (Section 4c)
 # ----------------------------------------------------------------------------------------------
@@ -110,10 +120,18 @@ class PrescribedHead:
         if (self.H is None) == (self.pressure_head is None):
             raise InputError("prescribed_head needs exactly one of H= or pressure_head=")
 
-    def value(self, t: float, z: np.ndarray) -> np.ndarray:
-        if self.H is not None:
-            return _as_function(self.H)(t) - z
-        return np.full(len(z), _as_function(self.pressure_head)(t))
+    def value(self, t: float, z: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+        """Pressure head at the particles (elevations ``z``, points ``x``) at time t.
+
+        ``H`` / ``pressure_head`` may be a number, a function of t, or a function of
+        (t, points) returning one value per particle (e.g. an exact solution).
+        """
+        spec = self.H if self.H is not None else self.pressure_head
+        if callable(spec) and _n_args(spec) >= 2:
+            val = np.broadcast_to(np.asarray(spec(t, x), float), (len(z),))
+        else:
+            val = np.full(len(z), _as_function(spec)(t))
+        return val - z if self.H is not None else val.copy()
 
 
 @_register
@@ -652,7 +670,7 @@ class SeepageProblem:
         """Set prescribed heads (in place)."""
         for _, cond, idx in self.bc:
             if isinstance(cond, PrescribedHead):
-                h[idx] = cond.value(t, self.z[idx])
+                h[idx] = cond.value(t, self.z[idx], self.p.x[idx])
 
     def limits(self) -> list:
         """The (index, upper bound function, balance key) of every switching boundary."""
