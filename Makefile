@@ -55,10 +55,14 @@ test-fast:
 demo:
 	mpiexec -n $(NP) $(PY) -m mpi4py -m sphpetsc cases/infiltration_1d.py -o out/demo
 
+# benchmark and validation scripts (minutes to tens of minutes; they rewrite docs/*.md)
 bench:
 	$(PY) bench/bench_operators.py
 	$(PY) bench/operator_accuracy.py
 	$(PY) bench/bench_particles.py
+	$(PY) bench/validate_1d.py
+	$(PY) bench/accuracy_cost.py
+	$(PY) bench/solver_comparison.py
 
 lint:
 	$(PY) -m ruff check sphpetsc tests cases bench || true
