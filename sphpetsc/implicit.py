@@ -43,7 +43,7 @@ import numpy as np
 from petsc4py import PETSc
 
 from .errors import InputError, SolverError
-from .seepage import RunRecorder, Scene, SeepageProblem
+from .seepage import RunRecorder, Scene, SeepageProblem, _describe
 
 __all__ = ["ImplicitSolver", "METHODS"]
 
@@ -87,6 +87,16 @@ class ImplicitSolver:
         self.progress_every = opts.getReal("progress", 5.0)
         self.scene, self.p, self.comm = pb.scene, pb.p, pb.comm
         self._setup_snes()
+
+    def describe(self):
+        """Print the solver's own options (``-help``) on rank 0; SNES/KSP print theirs."""
+        _describe(self.comm, "implicit solver", {
+            "-seepage_integrator": "implicit", "-seepage_method": self.method,
+            "-seepage_form": self.form, "-seepage_jacobian": self.jacobian,
+            "-seepage_dt0": self.dt0, "-seepage_dt_max": self.dt_max,
+            "-seepage_dt_grow": self.grow, "-seepage_dt_cut": self.cut,
+            "-seepage_easy_its": self.easy, "-seepage_max_retries": self.max_retries,
+            "-seepage_active_set_its": self.active_its, **self.pb.option_values()})
 
     # ---- set-up ------------------------------------------------------------------------------
     def _setup_snes(self):

@@ -614,6 +614,12 @@ class SeepageProblem:
         eff += [f"{c.kind}:{b}" for b, c in sc.conditions]
         return eff
 
+    def option_values(self) -> dict:
+        return {"-seepage_scheme": self.scheme, "-seepage_kernel": self.kernel,
+                "-seepage_averaging": self.averaging,
+                "-seepage_surface_weights": self.surface_weights,
+                "-seepage_surface_threshold": self.surface_threshold}
+
     # ---- evaluation -----------------------------------------------------------------------
     def state(self, h: np.ndarray, *, derivatives: bool = False) -> State:
         """Constitutive state (k_r, C̃, water content) of the owned particles."""
@@ -764,6 +770,13 @@ class SeepageProblem:
                               f"{self.scene.time_unit}, particle {i}; last good output kept")
 
 
+def _describe(comm, title: str, values: dict):
+    if comm.rank == 0:
+        print(f"sphpetsc {title} options (current values):")
+        for k, v in values.items():
+            print(f"  {k} <{v}>")
+
+
 # ----------------------------------------------------------------------------------------------
 # output and water balance shared by the solvers
 # ----------------------------------------------------------------------------------------------
@@ -853,6 +866,12 @@ class ExplicitSolver:
         self.effects = self.pb.effects
         self.ops = self.pb.ops
         self.scheme = self.pb.scheme
+
+    def describe(self):
+        """Print the solver's own options (``-help``) on rank 0."""
+        _describe(self.comm, "explicit solver", {
+            "-seepage_integrator": "explicit", "-seepage_cfl": self.cfl,
+            "-seepage_progress": self.progress_every, **self.pb.option_values()})
 
     def rate(self, t: float, hvec: PETSc.Vec, out: PETSc.Vec) -> PETSc.Vec:
         """dh/dt = (∇·(k∇H) + sources) / C̃; zero on fixed and mirror particles."""
