@@ -170,6 +170,14 @@ class ImplicitSolver:
 
     # ---- Jacobian ----------------------------------------------------------------------------
     def _jacobian(self, snes, x: PETSc.Vec, J: PETSc.Mat, P: PETSc.Mat):
+        pb = self.pb
+        if pb.retention is None:
+            # k and C~ do not depend on h: the matrix changes only with dt and the active set
+            key = (self.dt, self.comm.allreduce(int(np.flatnonzero(self.active).sum())),
+                   self.comm.allreduce(int(self.active.sum())))
+            if key == getattr(self, "_jac_key", None):
+                return True
+            self._jac_key = key
         with _EV_JAC:
             pb, p = self.pb, self.p
             h = x.getArray(readonly=True)
