@@ -49,13 +49,50 @@ def csr_to_petsc(comm, csr, col_global: np.ndarray, n_local: int, n_global: int)
     """An MPIAIJ Mat from a local-row CSR whose columns index the owned+ghost set."""
     indptr = csr.indptr.astype(PETSc.IntType)
     cols = col_global[csr.indices].astype(PETSc.IntType)
+    return _aij(comm, indptr, cols, csr.data, n_local, n_global)
+
+
+def _aij(comm, indptr, cols, data, n_local: int, n_global: int) -> PETSc.Mat:
+    """An assembled MPIAIJ Mat from local-row CSR arrays with global column indices."""
     A = PETSc.Mat().createAIJ(
         size=((n_local, n_global), (n_local, n_global)),
-        csr=(indptr, cols, csr.data.astype(PETSc.RealType)),
+        csr=(np.asarray(indptr, dtype=PETSc.IntType), np.asarray(cols, dtype=PETSc.IntType),
+             np.ascontiguousarray(data, dtype=PETSc.RealType)),
         comm=comm,
     )
     A.assemble()
     return A
+
+
+class _Pattern:
+    """The nonzero pattern all operator Mats share, built once (global column indices).
+
+    ``W`` Mats use the pair pattern; ``G`` Mats the pair pattern with the diagonal first in
+    each row (:meth:`with_diagonal` puts the values there).
+    """
+
+    def __init__(self, geom: ops.PairGeometry, row_all: np.ndarray):
+        n = geom.n_rows
+        it = PETSc.IntType
+        row_all = np.asarray(row_all).astype(it)
+        self.n = n
+        self.indptr = geom.indptr.astype(it)
+        self.cols = row_all[geom.col]
+        self.row = geom.row
+        self.indptr_d = self.indptr + np.arange(n + 1, dtype=it)
+        self.diag = self.indptr_d[:-1]
+        self.offd = np.ones(len(self.cols) + n, dtype=bool)
+        self.offd[self.diag] = False
+        self.cols_d = np.empty(len(self.cols) + n, dtype=it)
+        self.cols_d[self.offd] = self.cols
+        self.cols_d[self.diag] = row_all[:n]
+
+    def with_diagonal(self, w: np.ndarray) -> np.ndarray:
+        """Values on the pattern-with-diagonal: w off the diagonal, -sum_j w_ij on it."""
+        v = np.empty(len(self.cols_d))
+        v[self.offd] = w
+        v[self.diag] = -np.bincount(self.row, weights=w, minlength=self.n)
+        return v
 
 
 class SPHOperators:
@@ -70,6 +107,8 @@ class SPHOperators:
         off-diagonal ones when ``anisotropic``.
     cut : optional callable ``cut(x_i, x_j) -> bool mask`` removing pairs that cross an
         impermeable interface (eq. 73 by cut pairs) before any weight is computed.
+    keep_geometry : keep the pair geometry as ``self.geom`` (≈ 50 B per pair, more than the
+        Mats); by default it is freed after assembly and ``self.geom`` is ``None``.
     """
 
     def __init__(
@@ -82,6 +121,7 @@ class SPHOperators:
         cut=None,
         surface_weights: str = "scheme",
         surface_threshold: float = 0.95,
+        keep_geometry: bool = False,
     ):
         if surface_weights not in ("scheme", "plain"):
             raise InputError(f"surface_weights must be 'scheme' or 'plain', got {surface_weights!r}")
@@ -107,18 +147,12 @@ class SPHOperators:
             )
             if cut is not None:
                 geom = _remove_pairs(geom, cut(geom, particles.x_all))
-        self.geom = geom
         t1 = time.perf_counter()
         with _EV_WEIGHTS:
-            self.report = ops.NormalisationReport()
-            L, gw = ops.normalisation_matrices(geom, self.kernel, self.report)
-            gws = ops.gradient_weights(geom, L, gw)
-            sws = ops.second_derivative_weights(
-                geom, self.kernel, scheme, L=L, gw=gw, report=self.report
-            )
             # eq. (68): D_surf = sum_j V_j W_ij (self included); < threshold: free surface
-            wk = geom.Vj * self.kernel.value(geom.r, geom.hij)
+            wk = geom.Vj * ops._kernel_values(geom, self.kernel)
             self.dsurf = geom.rowsum(wk) + particles.volume * self.kernel.value(0.0, particles.h)
+            del wk
             self.free_surface = self.dsurf < surface_threshold
             # the surface band: free-surface particles and their neighbours
             surf_all = np.concatenate(
@@ -127,43 +161,70 @@ class SPHOperators:
                 np.bincount(geom.row, weights=surf_all[geom.col], minlength=geom.n_rows) > 0)
             band_all = np.concatenate([band, particles.ghost_values(band.astype(float)) > 0.5])
             on = band_all[geom.row] | band_all[geom.col]
-            if surface_weights == "plain" and self.comm.allreduce(int(on.any())):
+            plain_band = surface_weights == "plain" and self.comm.allreduce(int(on.any()))
+            if not plain_band:
+                del on
+
+            self.report = ops.NormalisationReport()
+            L, gw = ops.normalisation_matrices(geom, self.kernel, self.report)
+            plain = None
+            if plain_band:  # eq. (39) weights (plain kernel gradient), see below
+                plain = ops.second_derivative_weights(
+                    geom, self.kernel, "espanol-revenga", gw=gw, components=self.components)
+            gt = ops.normalised_gradients(geom, L, gw)
+            del gw
+            gws = ops.gradient_weights(geom, L, None, gt=gt)
+            sws = ops.second_derivative_weights(
+                geom, self.kernel, scheme, L=L, gt=gt, report=self.report,
+                components=self.components,
+            )
+            del gt, L
+            if plain_band:
                 # eq. (72) on free-surface particles, with the plain kernel gradient (eq. 39
                 # weights) on every pair that touches the surface band (free-surface particles
                 # and their neighbours, whose normalisations L differ), both ways: V_i w_ij =
                 # V_j w_ji there, so the truncated surface neither gains nor loses water its
                 # neighbours do not see. Rows with such a pair carry no correction term (it is
                 # not pairwise antisymmetric), like eq. (72).
-                plain = ops.second_derivative_weights(geom, self.kernel, "espanol-revenga")
                 touched = np.bincount(geom.row, weights=on, minlength=geom.n_rows) > 0
                 self.uncorrected = touched
                 for k, ow in enumerate(sws):
                     ow.w = np.where(on, plain[k].w, ow.w)
                     if ow.corr is not None:
                         ow.corr = np.where(touched[:, None], 0.0, ow.corr)
+                del plain, on
         t2 = time.perf_counter()
         with _EV_ASSEMBLY:
-            cols = particles.row_all
             n, N = particles.n_local, particles.n_global
-            mk = lambda csr: csr_to_petsc(self.comm, csr, cols, n, N)  # noqa: E731
-            self.G = [mk(w.csr(geom)) for w in gws]
+            pat = _Pattern(geom, particles.row_all)
+            n_pairs = len(geom.r)
+            self.geom = geom if keep_geometry else None
+            del geom  # the pattern holds what assembly needs
+            self.G = []
+            for ow in gws:
+                self.G.append(_aij(self.comm, pat.indptr_d, pat.cols_d, pat.with_diagonal(ow.w),
+                                   n, N))
+                ow.w = None
+            del gws
             self.W = {}
             self.rowsum = {}
             self.corr = {}
-            comp_index = {c: k for k, c in enumerate(all_comps)}
-            for c in self.components:
-                ow = sws[comp_index[c]]
-                self.W[c] = mk(ow.csr(geom, with_diagonal=False))
-                self.rowsum[c] = particles.global_vector(geom.rowsum(ow.w))
+            for c, ow in zip(self.components, sws):
+                self.W[c] = _aij(self.comm, pat.indptr, pat.cols, ow.w, n, N)
+                self.rowsum[c] = particles.global_vector(
+                    np.bincount(pat.row, weights=ow.w, minlength=n))
                 self.corr[c] = (
                     None if ow.corr is None
                     else [particles.global_vector(ow.corr[:, m]) for m in range(d)]
                 )
+                ow.w = ow.corr = None
+            del sws, pat
         t3 = time.perf_counter()
         self.timings = {"neighbours": t1 - t0, "weights": t2 - t1, "assembly": t3 - t2}
         self._work = [particles.global_vector() for _ in range(5)]
         self._b = [particles.global_vector() for _ in range(d)]
-        self.n_pairs = self.comm.allreduce(len(geom.r))
+        self._dense = None  # see _fused
+        self.n_pairs = self.comm.allreduce(n_pairs)
 
     # ---------------------------------------------------------------------------------------
     def new_vector(self) -> PETSc.Vec:
@@ -173,7 +234,9 @@ class SPHOperators:
         """:math:`\\partial^2 f/\\partial x^m\\partial x^n` at every owned particle."""
         W = self.W[comp]
         W.mult(f, out)
-        out.axpy(-1.0, self.rowsum[comp] * f)  # - f_i sum_j w_ij
+        t = self._work[1]
+        t.pointwiseMult(self.rowsum[comp], f)
+        out.axpy(-1.0, t)  # - f_i sum_j w_ij
         if self.corr[comp] is not None:
             g = self._work[0]
             for m, Gm in enumerate(self.G):
@@ -187,6 +250,31 @@ class SPHOperators:
         self.G[m].mult(f, out)
         return out
 
+    def _fused(self):
+        """Dense N×3 blocks for W·[H, kH, k] in one MatMatMult per component (W read once).
+
+        ``X`` (one, shared) and ``Y[c]`` (one per component) are MATDENSE; Vecs alias their
+        columns. Created on the first :meth:`div_k_grad` (collective, like that call).
+        """
+        if self._dense is None:
+            p = self.p
+            n, N = p.n_local, p.n_global
+            X = PETSc.Mat().createDense(((n, N), (PETSc.DECIDE, 3)), comm=self.comm)
+            X.setUp()
+            X.assemble()
+            xa = X.getDenseArray()
+
+            def cols(arr):
+                return [PETSc.Vec().createWithArray(arr[:, c], size=(n, N), comm=self.comm)
+                        for c in range(3)]
+
+            Y, ycols = {}, {}
+            for c in self.components:
+                Y[c] = self.W[c].matMult(X)
+                ycols[c] = cols(Y[c].getDenseArray())
+            self._dense = (X, cols(xa), Y, ycols)
+        return self._dense
+
     def div_k_grad(self, k: dict, H: PETSc.Vec, out: PETSc.Vec, *, correct=None) -> PETSc.Vec:
         """:math:`\\nabla\\cdot(\\mathbf{k}\\nabla H)` by eqs. (54)–(57) with arithmetic mean k.
 
@@ -197,23 +285,29 @@ class SPHOperators:
         H : total head.
         correct : optional Vec mask (1 = apply the correction term of eq. 57, 0 = eq. 72 on
             free-surface particles); ``None`` applies it everywhere.
+
+        Notes
+        -----
+        Per component the three products :math:`WH`, :math:`W(kH)`, :math:`Wk` are one
+        MatMatMult of W with the dense block [H, kH, k] (same numbers as three MatMults).
         """
         with _EV_DIVKGRAD:
+            X, (xh, xkh, xk), Y, ycols = self._fused()
             out.set(0.0)
-            t_wh, t_kh, t_wk, kh, tmp = self._work[:5]
+            tmp = self._work[4]
             b = self._b
             have_corr = False
+            H.copy(xh)
             for c in self.components:
                 kc = k[c]
                 fac = 1.0 if c[0] == c[1] else 2.0
-                W = self.W[c]
-                kh.pointwiseMult(kc, H)
-                W.mult(H, t_wh)  # W H
-                W.mult(kh, t_kh)  # W (k H)
-                W.mult(kc, t_wk)  # W k
+                kc.copy(xk)
+                xkh.pointwiseMult(kc, H)
+                self.W[c].matMult(X, result=Y[c])  # [W H, W (k H), W k]
+                t_wh, t_kh, t_wk = ycols[c]
                 # 0.5 [k (WH) - k H (W1) + W(kH) - H (Wk)]
                 t_wh.pointwiseMult(t_wh, kc)
-                tmp.pointwiseMult(kh, self.rowsum[c])
+                tmp.pointwiseMult(xkh, self.rowsum[c])
                 t_wh.axpy(-1.0, tmp)
                 t_wh.axpy(1.0, t_kh)
                 t_wk.pointwiseMult(t_wk, H)
@@ -240,6 +334,13 @@ class SPHOperators:
     def destroy(self):
         for A in self.G + list(self.W.values()):
             A.destroy()
+        if self._dense is not None:
+            X, xcols, Y, ycols = self._dense
+            for v in xcols + [v for vs in ycols.values() for v in vs]:
+                v.destroy()
+            for A in [X, *Y.values()]:
+                A.destroy()
+            self._dense = None
 
 
 def _remove_pairs(geom: ops.PairGeometry, remove: np.ndarray) -> ops.PairGeometry:

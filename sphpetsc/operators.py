@@ -57,6 +57,7 @@ __all__ = [
     "validate_particles",
     "find_pairs",
     "normalisation_matrices",
+    "normalised_gradients",
     "gradient_weights",
     "laplacian_weights",
     "second_derivative_weights",
@@ -74,6 +75,8 @@ SECOND_DERIVATIVE_SCHEMES = ("espanol-revenga", "lian2021", "consistent")
 L_COND_MAX = 1.0e8
 #: condition number above which the consistent moment system falls back to eq. (52)
 MOMENT_COND_MAX = 1.0e10
+#: rows per block of the neighbour search (bounds its temporaries)
+ROW_BLOCK = 1 << 16
 
 
 def components(dim: int) -> list[tuple[int, int]]:
@@ -81,6 +84,9 @@ def components(dim: int) -> list[tuple[int, int]]:
     diag = [(m, m) for m in range(dim)]
     off = [(m, n) for m in range(dim) for n in range(m + 1, dim)]
     return diag + off
+
+
+_all_components = components  # (second_derivative_weights has an argument of that name)
 
 
 # --------------------------------------------------------------------------------------------
@@ -134,8 +140,10 @@ class PairGeometry:
     Attributes
     ----------
     row, col : (P,) int
-        Row particle *i* (0..n_rows-1) and neighbour *j* (index into the "all" set, whose
-        first ``n_rows`` entries are the rows themselves). Sorted by row.
+        Row particle *i* (0..n_rows-1, int64: ``np.bincount`` casts anything else to int64
+        on every call) and neighbour *j* (index into the "all" set, whose first ``n_rows``
+        entries are the rows themselves; int32 when the set has fewer than 2³¹ particles).
+        Sorted by row, each row's neighbours by the ``order`` key of :func:`find_pairs`.
     rji : (P, d) float
         :math:`\\mathbf{x}_j - \\mathbf{x}_i`.
     r, Vj, hij : (P,) float
@@ -154,10 +162,15 @@ class PairGeometry:
     Vj: np.ndarray
     hij: np.ndarray
     h_row: np.ndarray
+    _indptr: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @property
     def indptr(self) -> np.ndarray:
-        return np.concatenate([[0], np.cumsum(np.bincount(self.row, minlength=self.n_rows))])
+        """CSR row pointers (n_rows + 1,) int64, computed once."""
+        if self._indptr is None or len(self._indptr) != self.n_rows + 1:
+            self._indptr = np.concatenate(
+                [[0], np.cumsum(np.bincount(self.row, minlength=self.n_rows))])
+        return self._indptr
 
     def rowsum(self, values: np.ndarray) -> np.ndarray:
         """:math:`\\sum_j` of a per-pair quantity (P,) or (P, k) for each row."""
@@ -192,26 +205,68 @@ def find_pairs(
     """
     x_all = np.asarray(x_all, dtype=float)
     dim = x_all.shape[1]
+    n_all = len(x_all)
     rmax = support * float(h_all.max()) if len(h_all) else 0.0
-    t_rows = cKDTree(x_all[:n_rows])
-    t_all = t_rows if n_rows == len(x_all) else cKDTree(x_all)
-    rec = t_rows.sparse_distance_matrix(t_all, rmax, output_type="ndarray")
-    i, j, r = rec["i"].astype(np.int64), rec["j"].astype(np.int64), rec["v"]
-    hij = 0.5 * (h_all[i] + h_all[j])
-    keep = (i != j) & (r < support * hij)
-    i, j, r, hij = i[keep], j[keep], r[keep], hij[keep]
-    key2 = j if order is None else np.asarray(order)[j]
-    perm = np.lexsort((key2, i))
-    i, j, r, hij = i[perm], j[perm], r[perm], hij[perm]
+    t_all = cKDTree(x_all)
+    idx_t = np.int32 if n_all < 2**31 else np.int64
+    key_all = np.arange(n_all, dtype=np.int64) if order is None else np.asarray(order)
+    # rows in blocks: the candidate list (and cKDTree's own buffers) of one block at a time;
+    # each block's pairs sorted by (row, key) as one int64 key (a stable sort gives lexsort's
+    # permutation), the kept pairs gathered once through the composed index
+    parts: dict[str, list] = {"row": [], "col": [], "r": [], "hij": []}
+    block = max(1, ROW_BLOCK)
+    for s in range(0, n_rows, block):
+        e = min(s + block, n_rows)
+        t_rows = t_all if (s, e) == (0, n_all) else cKDTree(x_all[s:e])
+        rec = t_rows.sparse_distance_matrix(t_all, rmax, output_type="ndarray")
+        i, j = rec["i"] + s, rec["j"]
+        hij = 0.5 * (h_all[i] + h_all[j])
+        keep = np.flatnonzero((i != j) & (rec["v"] < support * hij))
+        ii = i[keep]
+        key2 = key_all[j[keep]]
+        perm = None
+        if len(keep):
+            k2 = key2.astype(np.int64, copy=False)
+            lo, hi = int(k2.min()), int(k2.max())
+            span = hi - lo + 1
+            if (e - s) * span < 2**62:
+                key = (ii - s) * span
+                key += k2 - lo if lo else k2
+                del k2
+                perm = np.argsort(key, kind="stable")
+                del key
+        if perm is None:
+            perm = np.lexsort((key2, ii))
+        del key2
+        sel = keep[perm]
+        parts["row"].append(ii[perm])
+        del ii, perm, keep
+        parts["col"].append(j[sel].astype(idx_t))
+        parts["r"].append(rec["v"][sel])
+        parts["hij"].append(hij[sel])
+        del rec, i, j, sel, hij
+
+    def joined(name, dtype):
+        chunks = parts.pop(name)
+        return np.concatenate(chunks) if chunks else np.zeros(0, dtype)
+
+    row = joined("row", np.int64)
+    col = joined("col", idx_t)
+    r = joined("r", float)
+    hij = joined("hij", float)
+    rji = np.empty((len(row), dim))
+    for a in range(dim):
+        xa = np.ascontiguousarray(x_all[:, a])
+        rji[:, a] = xa[col] - xa[row]
     return PairGeometry(
         dim=dim,
         n_rows=n_rows,
-        n_all=len(x_all),
-        row=i,
-        col=j,
-        rji=x_all[j] - x_all[i],
+        n_all=n_all,
+        row=row,
+        col=col,
+        rji=rji,
         r=r,
-        Vj=np.asarray(v_all, dtype=float)[j],
+        Vj=np.asarray(v_all, dtype=float)[col],
         hij=hij,
         h_row=np.asarray(h_all, dtype=float)[:n_rows],
     )
@@ -255,9 +310,84 @@ class NormalisationReport:
     moment_fallback: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
 
+#: pairs per chunk of the per-pair temporaries (kernel evaluations, L_i gathers)
+CHUNK = 1 << 16
+
+
+def _chunks(n: int, size: int = CHUNK):
+    for s in range(0, n, size):
+        yield slice(s, min(s + size, n))
+
+
 def _grad_w(geom: PairGeometry, kernel: Kernel) -> np.ndarray:
-    """:math:`\\nabla_i W_{ij}` per pair."""
-    return kernel.gradient(-geom.rji, geom.hij)
+    """:math:`\\nabla_i W_{ij}` per pair (in chunks: the kernel's temporaries stay small)."""
+    out = np.empty((len(geom.r), geom.dim))
+    for c in _chunks(len(geom.r)):
+        out[c] = kernel.gradient(-geom.rji[c], geom.hij[c])
+    return out
+
+
+def _kernel_values(geom: PairGeometry, kernel: Kernel) -> np.ndarray:
+    """:math:`W_{ij}` per pair, in chunks."""
+    out = np.empty(len(geom.r))
+    for c in _chunks(len(geom.r)):
+        out[c] = kernel.value(geom.r[c], geom.hij[c])
+    return out
+
+
+def _rowsum_cols(geom: PairGeometry, w: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """``geom.rowsum(w[:, None] * X)`` column by column (no (P, k) temporary)."""
+    return np.stack([geom.rowsum(w * X[:, k]) for k in range(X.shape[1])], axis=1)
+
+
+def _cond_ok(M: np.ndarray, cmax: float) -> np.ndarray:
+    """``isfinite(cond(M)) & (cond(M) < cmax)`` for a stack of square matrices.
+
+    ``np.linalg.cond`` (2-norm, an SVD per matrix) is the reference; closed forms decide the
+    matrices that are clearly on one side and only those near ``cmax`` (or non-finite) get the
+    SVD, so the decision is the same as the reference's.
+
+    * d = 1: cond = 1 for a nonzero entry.
+    * d = 2: :math:`\\sigma_1 = \\sqrt{E^2+H^2} + \\sqrt{F^2+G^2}` and
+      :math:`\\kappa_2 = \\sigma_1^2/|\\det M|` (rounding error ~ eps·κ, far below the margin).
+    * d = 3: :math:`\\kappa_F = \\|M\\|_F \\|\\operatorname{adj} M\\|_F / |\\det M|` bounds
+      :math:`\\kappa_2 \\le \\kappa_F \\le 3\\kappa_2`.
+    """
+    n, d = M.shape[0], M.shape[-1]
+    if n == 0:
+        return np.zeros(0, dtype=bool)
+    margin = 1e-6
+    with np.errstate(all="ignore"):
+        if d == 1:
+            m = M[:, 0, 0]
+            return np.isfinite(m) & (m != 0) & (1.0 < cmax)
+        if d == 2:
+            a, b, c, e = M[:, 0, 0], M[:, 0, 1], M[:, 1, 0], M[:, 1, 1]
+            s1 = np.hypot(0.5 * (a + e), 0.5 * (c - b)) + np.hypot(0.5 * (a - e), 0.5 * (c + b))
+            det = np.abs(a * e - b * c)
+            lo = hi = s1 * s1 / det
+        elif d == 3:
+            adj = np.empty_like(M)
+            for i in range(3):
+                for j in range(3):
+                    r = [k for k in range(3) if k != j]
+                    q = [k for k in range(3) if k != i]
+                    adj[:, i, j] = (-1.0) ** (i + j) * (
+                        M[:, r[0], q[0]] * M[:, r[1], q[1]] - M[:, r[0], q[1]] * M[:, r[1], q[0]])
+            det = np.abs(np.einsum("pj,pj->p", M[:, 0, :], adj[:, :, 0]))
+            fro = np.sqrt(np.einsum("pab,pab->p", M, M) * np.einsum("pab,pab->p", adj, adj))
+            hi = fro / det  # >= cond_2
+            lo = hi / 3.0  # <= cond_2
+        else:
+            cond = np.linalg.cond(M)
+            return np.isfinite(cond) & (cond < cmax)
+        ok = np.isfinite(hi) & (hi * (1.0 + margin) < cmax)
+        sure_bad = np.isfinite(lo) & (lo * (1.0 - margin) >= cmax)
+        unsure = np.flatnonzero(~ok & ~sure_bad)
+        if unsure.size:
+            cond = np.linalg.cond(M[unsure])
+            ok[unsure] = np.isfinite(cond) & (cond < cmax)
+    return ok
 
 
 def normalisation_matrices(
@@ -280,15 +410,14 @@ def normalisation_matrices(
     """
     d = geom.dim
     gw = _grad_w(geom, kernel)
-    vg = geom.Vj[:, None] * gw
     M = np.empty((geom.n_rows, d, d))
     for a in range(d):
+        vga = geom.Vj * gw[:, a]
         for b in range(d):
-            M[:, a, b] = geom.rowsum(vg[:, a] * geom.rji[:, b])
+            M[:, a, b] = geom.rowsum(vga * geom.rji[:, b])
+    del vga
     L = np.empty_like(M)
-    with np.errstate(all="ignore"):
-        cond = np.linalg.cond(M)
-    ok = np.isfinite(cond) & (cond < L_COND_MAX)
+    ok = _cond_ok(M, L_COND_MAX)
     if ok.any():
         L[ok] = np.linalg.inv(M[ok])
     bad = np.flatnonzero(~ok)
@@ -305,9 +434,28 @@ def normalisation_matrices(
     return L, gw
 
 
-def gradient_weights(geom: PairGeometry, L: np.ndarray, gw: np.ndarray) -> list[OperatorWeights]:
-    """Normalised gradient eq. (36): :math:`w^m_{ij} = V_j (\\mathbf{L}_i \\nabla_i W_{ij})^m`."""
-    gt = np.einsum("pab,pb->pa", L[geom.row], gw)
+def normalised_gradients(geom: PairGeometry, L: np.ndarray, gw: np.ndarray) -> np.ndarray:
+    """:math:`\\tilde\\nabla_i W_{ij} = \\mathbf{L}_i \\nabla_i W_{ij}` per pair, (P, d).
+
+    Computed in chunks, so the (P, d, d) gather of :math:`\\mathbf{L}_i` never exists whole.
+    Pass the result as ``gt=`` to :func:`gradient_weights` and
+    :func:`second_derivative_weights` to compute it once.
+    """
+    gt = np.empty_like(gw)
+    for c in _chunks(len(gw)):
+        gt[c] = np.einsum("pab,pb->pa", L[geom.row[c]], gw[c])
+    return gt
+
+
+def gradient_weights(
+    geom: PairGeometry, L: np.ndarray, gw: np.ndarray, *, gt: np.ndarray | None = None
+) -> list[OperatorWeights]:
+    """Normalised gradient eq. (36): :math:`w^m_{ij} = V_j (\\mathbf{L}_i \\nabla_i W_{ij})^m`.
+
+    ``gt``: :func:`normalised_gradients` of (L, gw) when already computed.
+    """
+    if gt is None:
+        gt = normalised_gradients(geom, L, gw)
     return [OperatorWeights(geom.Vj * gt[:, m]) for m in range(geom.dim)]
 
 
@@ -356,6 +504,8 @@ def second_derivative_weights(
     L: np.ndarray | None = None,
     gw: np.ndarray | None = None,
     report: NormalisationReport | None = None,
+    components: Sequence[tuple[int, int]] | None = None,
+    gt: np.ndarray | None = None,
 ) -> list[OperatorWeights]:
     """Pair weights of :math:`\\partial^2/\\partial x^m \\partial x^n` for each component.
 
@@ -382,31 +532,59 @@ def second_derivative_weights(
     (the route of eq. 42). Its solution reproduces every quadratic field exactly. Where
     :math:`A_i` is ill-conditioned (fewer neighbours than unknowns, degenerate sets) the particle
     falls back to eq. (52); see ``report.moment_fallback``.
+
+    Parameters
+    ----------
+    components : the (m, n) components to return, in this order (default: all of
+        :func:`components`). The consistent scheme still solves the full moment system.
+    L, gw : from :func:`normalisation_matrices` (computed here when not given); for
+        ``"espanol-revenga"`` a given ``gw`` is used as the plain kernel gradient.
+    gt : :func:`normalised_gradients` of (L, gw) when already computed.
     """
     if scheme not in SECOND_DERIVATIVE_SCHEMES:
         raise InputError(
             f"unknown second-derivative scheme {scheme!r}; valid schemes: "
             f"{', '.join(SECOND_DERIVATIVE_SCHEMES)}"
         )
-    comps = components(geom.dim)
+    all_comps = _all_components(geom.dim)
+    comps = all_comps if components is None else [tuple(c) for c in components]
+    for c in comps:
+        if c not in all_comps:
+            raise InputError(f"unknown component {c!r}; valid: {all_comps}")
     if scheme == "espanol-revenga":
-        F = _F_hat(geom, _grad_w(geom, kernel))
+        F = _F_hat(geom, _grad_w(geom, kernel) if gw is None else gw)
         return [OperatorWeights(geom.Vj * _D(geom, m, n) * F) for m, n in comps]
-    if L is None or gw is None:
-        L, gw = normalisation_matrices(geom, kernel, report)
-    gt = np.einsum("pab,pb->pa", L[geom.row], gw)
-    Ft = np.einsum("pa,pa->p", geom.rji, gt) / geom.r**2
+    if gt is None:
+        if L is None or gw is None:
+            L, gw = normalisation_matrices(geom, kernel, report)
+        gt = normalised_gradients(geom, L, gw)
+    r2 = geom.r**2
+    Ft = np.einsum("pa,pa->p", geom.rji, gt) / r2
+    # eq. (52) weights of the requested components (the consistent scheme falls back to them):
+    # V_j D^mn F~ evaluated in place, in the operation order of _D
     lian = []
     for m, n in comps:
-        wmn = geom.Vj * _D(geom, m, n) * Ft
-        lian.append(OperatorWeights(wmn, geom.rowsum(wmn[:, None] * geom.rji)))
+        wmn = geom.rji[:, m] * geom.rji[:, n]
+        wmn /= r2
+        wmn *= geom.dim + 2.0
+        if m == n:
+            wmn -= 1.0
+        np.multiply(geom.Vj, wmn, out=wmn)
+        wmn *= Ft
+        lian.append(OperatorWeights(wmn, _rowsum_cols(geom, wmn, geom.rji)))
+    del r2
     if scheme == "lian2021":
         return lian
-    return _consistent(geom, gt, Ft, comps, lian, report)
+    return _consistent(geom, gt, Ft, all_comps, [all_comps.index(c) for c in comps], lian,
+                       report)
 
 
-def _consistent(geom, gt, Ft, comps, lian, report):
-    """Solve the per-particle moment system (see :func:`second_derivative_weights`)."""
+def _consistent(geom, gt, Ft, comps, want, lian, report):
+    """Solve the per-particle moment system (see :func:`second_derivative_weights`).
+
+    ``comps``: all components (the unknowns); ``want``: indices into ``comps`` of the
+    components to return, with ``lian`` their eq. (52) weights (the fallback).
+    """
     d = geom.dim
     K = d + len(comps)
     s = geom.h_row[geom.row]  # scale monomials by h_i for conditioning
@@ -421,19 +599,24 @@ def _consistent(geom, gt, Ft, comps, lian, report):
     A = np.empty((geom.n_rows, K, K))
     for a in range(K):
         A[:, a, :] = geom.rowsum(psi[:, a : a + 1] * P)
-    with np.errstate(all="ignore"):
-        cond = np.linalg.cond(A)
-    ok = np.isfinite(cond) & (cond < MOMENT_COND_MAX)
+    del P, s
+    ok = _cond_ok(A, MOMENT_COND_MAX)
     Ainv = np.zeros_like(A)
     if ok.any():
         Ainv[ok] = np.linalg.inv(A[ok])
-    omega = np.einsum("pab,pb->pa", Ainv[geom.row], psi)  # rows of A^-1 psi per pair
+    # rows of A^-1 psi per pair, in chunks (no (P, K, K) gather of A^-1); only the wanted ones
+    cols = [d + k for k in want]
+    omega = np.empty((len(geom.r), len(cols)))
+    for c in _chunks(len(geom.r)):
+        omega[c] = np.einsum("pab,pb->pa", Ainv[geom.row[c]], psi[c])[:, cols]
+    del psi
     out = []
     okp = ok[geom.row]
-    for k, (m, n) in enumerate(comps):
-        w = omega[:, d + k] / geom.h_row[geom.row] ** 2
-        w = np.where(okp, w, lian[k].w)
-        corr = np.where(ok[:, None], 0.0, lian[k].corr)
+    h2 = geom.h_row[geom.row] ** 2
+    for q, k in enumerate(want):
+        w = omega[:, q] / h2
+        w = np.where(okp, w, lian[q].w)
+        corr = np.where(ok[:, None], 0.0, lian[q].corr)
         out.append(OperatorWeights(w, corr if (~ok).any() else None))
     bad = np.flatnonzero(~ok)
     if bad.size:

@@ -253,3 +253,64 @@ def test_unknown_names_list_valid_ones():
         ops.gradient(x, V, h, np.zeros(len(x)), kernel="quintic")
     with pytest.raises(InputError, match="not finite"):
         ops.gradient(x, V, h, np.full(len(x), np.nan))
+
+
+# ---- set-up internals (performance work must not change results) -------------------------------
+def test_cond_test_matches_numpy_cond():
+    rng = np.random.default_rng(5)
+    for d, cmax in ((2, ops.L_COND_MAX), (3, ops.L_COND_MAX), (2, ops.MOMENT_COND_MAX)):
+        M = rng.normal(size=(4000, d, d))
+        # near-singular matrices with condition numbers spread around cmax
+        U, _, Vt = np.linalg.svd(rng.normal(size=(4000, d, d)))
+        s = np.ones((4000, d))
+        s[:, -1] = 1.0 / (cmax * np.exp(rng.uniform(-0.5, 0.5, 4000)))
+        s[:8, -1] = 1.0 / cmax  # on the threshold
+        near = np.einsum("pab,pb,pbc->pac", U, s, Vt)
+        M = np.concatenate([M, near, np.zeros((3, d, d)), np.ones((3, d, d))])
+        with np.errstate(all="ignore"):
+            cond = np.linalg.cond(M)
+        expected = np.isfinite(cond) & (cond < cmax)
+        assert np.array_equal(ops._cond_ok(M, cmax), expected)
+        assert 0 < expected.sum() < len(M)
+
+
+@pytest.mark.parametrize("scheme", ops.SECOND_DERIVATIVE_SCHEMES)
+def test_component_subset_equals_full_set(small_set, scheme):
+    from sphpetsc.kernels import get_kernel
+
+    x, V, h, _ = small_set
+    xx, v, hh = ops.validate_particles(x, V, h)
+    k = get_kernel("cubic", 2)
+    geom = ops.find_pairs(xx, v, hh, len(xx), support=k.support)
+    L, gw = ops.normalisation_matrices(geom, k)
+    full = ops.second_derivative_weights(geom, k, scheme, L=L, gw=gw)
+    gt = ops.normalised_gradients(geom, L, gw)
+    sub = ops.second_derivative_weights(geom, k, scheme, gt=gt, gw=gw, components=[(1, 1), (0, 1)])
+    for a, b in zip(sub, [full[1], full[2]]):
+        assert np.array_equal(a.w, b.w)
+        assert (a.corr is None and b.corr is None) or np.array_equal(a.corr, b.corr)
+    g_full = ops.gradient_weights(geom, L, gw)
+    g_gt = ops.gradient_weights(geom, L, gw, gt=gt)
+    assert all(np.array_equal(a.w, b.w) for a, b in zip(g_full, g_gt))
+
+
+def test_pair_geometry_kept_only_on_request(small_set):
+    from mpi4py import MPI
+
+    from sphpetsc.assembly import SPHOperators
+    from sphpetsc.particles import DistributedParticles
+
+    x, V, h, f = small_set
+    p = DistributedParticles(MPI.COMM_SELF, x, V, h)
+    lean = SPHOperators(p)
+    kept = SPHOperators(p, keep_geometry=True)
+    assert lean.geom is None
+    assert isinstance(kept.geom, ops.PairGeometry) and len(kept.geom.r) == kept.n_pairs
+    assert np.all(np.diff(kept.geom.row) >= 0)
+    fv, a, b = p.global_vector(f), lean.new_vector(), kept.new_vector()
+    k = {c: p.global_vector(1.0 + x[p.gid, 0] ** 2) for c in lean.components}
+    lean.div_k_grad(k, fv, a)
+    kept.div_k_grad(k, fv, b)
+    assert np.array_equal(a.getArray(), b.getArray())
+    lean.destroy()
+    kept.destroy()
