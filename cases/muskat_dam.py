@@ -85,12 +85,17 @@ def muskat_boundaries(pset: ParticleSet, h2: float) -> dict[str, np.ndarray]:
 
     left, right, top = mask("left"), mask("right"), mask("top")
     right &= ~left
-    return {
+    masks = {
         "upstream": left,
         "downstream_pool": right & (z <= h2),
         "downstream_seepage": right & (z > h2),
         "crest": top & ~left & ~right,
     }
+    empty = [name for name, m in masks.items() if not m.any()]
+    if empty:
+        raise ValueError(f"no particle on {', '.join(empty)}: for a lattice, L = {LENGTH} m must "
+                         "be a multiple of dx (e.g. 0.18, 0.09, 0.06, 0.045, 0.03)")
+    return masks
 
 
 def muskat_scene(*, particles: str = "lattice", dx: float = 0.06, h2: float = 0.48,
