@@ -8,7 +8,7 @@ Two problems with exact solutions, every configuration measured in this one run:
   k_y = 0.25, C = 1, gravity off, with the exact solution
   h = exp(−π²(k_x + k_y)t/C) sin(πx) sin(πy) prescribed on three layers of boundary particles
   outside the square; error at t = 0.05 relative to max |h_exact(t)|. Particle sets: square
-  lattice and Lloyd-relaxed Voronoi (15 iterations), three resolutions each.
+  lattice and Lloyd-relaxed Voronoi (15 iterations), four resolutions each.
 
 Integrators: explicit leap-frog (eq. 62, CFL dt of eq. 66), implicit Picard (h form),
 modified Picard (mixed form) and Newton at three time steps; schemes eq. (39) (≡ eq. 37 for
@@ -122,10 +122,10 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="two resolutions, fewer dt")
     a = ap.parse_args()
-    res2d = (10, 20) if a.quick else (10, 20, 40)
-    res1d = (10, 20) if a.quick else (10, 20, 40)
-    dts2d = (2e-3, 5e-4) if a.quick else (5e-3, 1e-3, 2e-4)
-    dts1d = (2e-2, 5e-3) if a.quick else (5e-2, 1e-2, 2e-3)
+    res2d = (10, 20) if a.quick else (10, 20, 40, 80)
+    res1d = (10, 20) if a.quick else (10, 20, 40, 80)
+    dts2d = (2e-3, 5e-4) if a.quick else (5e-3, 1e-3, 2e-4, 4e-5)
+    dts1d = (2e-2, 5e-3) if a.quick else (5e-2, 1e-2, 2e-3, 4e-4)
     integrators = ("explicit", "picard", "modified-picard", "newton")
     rows = []
     problems = []

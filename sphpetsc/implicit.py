@@ -81,7 +81,7 @@ class ImplicitSolver:
         self.dt_max = opts.getReal("dt_max", dt_max if dt_max is not None else np.inf)
         self.grow = opts.getReal("dt_grow", 1.5)
         self.cut = opts.getReal("dt_cut", 0.5)
-        self.easy = opts.getInt("easy_its", 4)
+        self.easy = opts.getInt("easy_its", 6)
         self.max_retries = opts.getInt("max_retries", 12)
         self.active_its = opts.getInt("active_set_its", 10)
         self.progress_every = opts.getReal("progress", 5.0)
@@ -110,7 +110,9 @@ class ImplicitSolver:
         snes.setFunction(self._residual, p.global_vector())
         snes.setJacobian(self._jacobian, self.J, self.J)
         snes.setTolerances(rtol=1e-10, atol=1e-10, max_it=50)
-        ls_default = "basic" if self.jacobian == "picard" else "bt"
+        # backtracking by default for every method: measured on the Muskat dam (dx 0.18 m,
+        # 0.1 day) modified Picard needs 3154 rejected steps with 'basic', 62 with 'bt'
+        ls_default = "bt"
         snes.setType("newtonls")
         opts = PETSc.Options()
         if not opts.hasName("snes_linesearch_type"):  # default in code, command line wins
@@ -132,6 +134,7 @@ class ImplicitSolver:
         self.dt = None
         self.t_new = None
         self.active = np.zeros(p.n_local, bool)  # switching-boundary particles held at limit
+        self._reset_active = True
         self.active_value = np.zeros(p.n_local)
         self.linear_its = 0
 
@@ -275,8 +278,10 @@ class ImplicitSolver:
         x.getArray()[:] = h0
         total_its = total_lin = 0
         limits = pb.limits()
-        self.active[:] = False
-        for _ in range(self.active_its):
+        # warm start: the active set of the last accepted step (reset after a failure)
+        if self._reset_active:
+            self.active[:] = False
+        for sweep in range(self.active_its):
             self.snes.solve(None, x)
             reason = self.snes.getConvergedReason()
             total_its += self.snes.getIterationNumber()
@@ -293,7 +298,8 @@ class ImplicitSolver:
                 over = (~self.active[idx]) & (h[idx] > lim + 1e-12)
                 # release: as a free particle the head would drop (residual > 0 means the
                 # free equation wants less water: it accepts outflow only) — keep while r < 0
-                release = self.active[idx] & (r_free[idx] > 0)
+                # hysteresis against cycling: releases only in the first half of the loop
+                release = self.active[idx] & (r_free[idx] > 0) & (sweep < self.active_its // 2)
                 self.active[idx[over]] = True
                 self.active_value[idx[over]] = lim[over]
                 self.active[idx[release]] = False
@@ -322,9 +328,9 @@ class ImplicitSolver:
             rec.output(float(times[next_out]), h)
             next_out += 1
         while t < t_end * (1 - 1e-12):
-            dt = min(dt, self.dt_max)
+            dt_wanted = dt = min(dt, self.dt_max)
             if next_out < len(times):
-                dt = min(dt, times[next_out] - t)
+                dt = min(dt, times[next_out] - t)  # this step only: dt_wanted is kept
             retries = 0
             while True:
                 self.h_old = h.copy()
@@ -335,7 +341,9 @@ class ImplicitSolver:
                 nonlinear += its
                 linear += lin
                 if ok:
+                    self._reset_active = False
                     break
+                self._reset_active = True
                 rejected += 1
                 retries += 1
                 if retries > self.max_retries:
@@ -362,8 +370,13 @@ class ImplicitSolver:
             h = h_new
             t = self.t_new
             steps += 1
-            if its <= self.easy:
-                dt *= self.grow
+            # iteration-count control: grow when SNES converged easily, shrink when it
+            # struggled; an output-time clip of this step does not carry over
+            if retries or dt >= dt_wanted * (1 - 1e-12) or its > self.easy:
+                dt_wanted = dt
+            its_step = max(its, 1)
+            factor = self.grow if its_step <= self.easy else max(self.cut, self.easy / its_step)
+            dt = dt_wanted * factor
             pb.check_finite(h, steps, t)
             while next_out < len(times) and t >= times[next_out] * (1 - 1e-12):
                 rec.output(float(times[next_out]), h)

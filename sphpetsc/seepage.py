@@ -752,9 +752,36 @@ class SeepageProblem:
         return q
 
     def stable_dt(self, h: np.ndarray, cfl: float) -> float:
-        """Eq. (66) with the current C̃ and permeability (global minimum over free particles)."""
+        """Eq. (66) with the current C̃ and the permeability the particle actually sees.
+
+        .. math:: \Delta t \le C_{CFL} \min_i \tilde C_i \hbar_i^2 / k^{eff}_i, \qquad
+                  k^{eff}_i = \max\Big(k_i,\ \frac{\sum_m \tfrac12[k^{mm}_i (W^{mm}1)_i
+                  + (W^{mm}k^{mm})_i]}{\sum_m (W^{mm}1)_i}\Big)
+
+        The second term is the weighted mean of the pair permeabilities
+        :math:`\bar k_{ij} = (k_i + k_j)/2` of eq. (57), i.e. the operator's diagonal per unit
+        weight: a dry particle next to a wet one takes the step of the wet pair (with k_i alone
+        the first step at a wetting front overshoots). The paper writes k_sat, the saturated
+        bound. Global minimum over free particles.
+        """
         st = self.state(h)
         kk = st.kr * self.kmax_sat
+        num = np.zeros(self.p.n_local)
+        den = np.zeros(self.p.n_local)
+        kv, out = self._H, self._g
+        for c in self.ops.components:
+            if c[0] != c[1]:
+                continue
+            kc = st.kr * self.ksat[:, c[0], c[1]]
+            kv.getArray()[:] = kc
+            self.ops.W[c].mult(kv, out)
+            r = self.ops.rowsum[c].getArray(readonly=True)
+            num += 0.5 * (kc * r + out.getArray(readonly=True))
+            den += r
+        with np.errstate(divide="ignore", invalid="ignore"):
+            kpair = np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+        kk = np.maximum(kk, kpair * self.kmax_sat / np.maximum(
+            np.einsum("pmm->p", self.ksat) / self.p.dim, 1e-300))
         free = ~self.fixed
         with np.errstate(divide="ignore"):
             dt = np.where(kk > 0, cfl * st.C * self.p.h**2 / np.where(kk > 0, kk, 1.0), np.inf)
