@@ -551,7 +551,8 @@ and the anisotropic operators are alive at the end).
 {memory}
 
 *iso/aniso Mats* = AIJ storage of `G[x], G[y]` and the `W` Mats (12 B per nonzero + row
-pointers); *pair geometry* = the arrays of `SPHOperators.geom` kept after assembly; both MiB
+pointers); *pair geometry* = the arrays of `SPHOperators.geom` kept after assembly (0 since
+the engine drops them unless `keep_geometry=True`); both MiB
 per rank (MAX). *iso set-up peak B/pair* = (peak RSS after the isotropic set-up − peak after
 partition) × ranks / pairs: the high-water mark of `SPHOperators` construction per pair.
 
