@@ -121,6 +121,7 @@ class SPHOperators:
         cut=None,
         surface_weights: str = "scheme",
         surface_threshold: float = 0.95,
+        surface_candidates: np.ndarray | None = None,
         keep_geometry: bool = False,
     ):
         if surface_weights not in ("scheme", "plain"):
@@ -154,6 +155,18 @@ class SPHOperators:
             self.dsurf = geom.rowsum(wk) + particles.volume * self.kernel.value(0.0, particles.h)
             del wk
             self.free_surface = self.dsurf < surface_threshold
+            if surface_candidates is not None:
+                # ``surface_candidates``: the particles that move (not prescribed). A
+                # prescribed particle stays a free-surface particle only if a moving neighbour
+                # has a truncated support too (a prescribed face, e.g. a dam face); prescribed
+                # boundary-particle layers behind fully supported soil particles are boundary
+                # data, and the soil rows next to them keep their scheme's weights.
+                movable = np.asarray(surface_candidates, bool)
+                trunc_free = movable & (self.dsurf < 0.995)
+                tf_all = np.concatenate(
+                    [trunc_free, particles.ghost_values(trunc_free.astype(float)) > 0.5])
+                near = np.bincount(geom.row, weights=tf_all[geom.col], minlength=geom.n_rows) > 0
+                self.free_surface &= movable | near
             # the surface band: free-surface particles and their neighbours
             surf_all = np.concatenate(
                 [self.free_surface, particles.ghost_values(self.free_surface.astype(float)) > 0.5])

@@ -360,8 +360,7 @@ class ImplicitSolver:
             fixed = pb.fixed & ~pb.mirror
             # water entering through prescribed-head particles = what their free residual
             # says they would have to lose: -sum V (div)  (their storage is not counted)
-            rec.balance["boundary_in"] += -comm.allreduce(
-                float((V * self._last_div)[fixed].sum())) * dt
+            rec.balance["boundary_in"] += pb.fixed_exchange_rate(self._last_state) * dt
             rec.balance["flux_in"] += pb.boundary_inflow_rate(self.t_new) * dt
             for idx, _upper, key in pb.limits():
                 act = idx[self.active[idx]]

@@ -529,18 +529,21 @@ class SeepageProblem:
         cut = None
         if sc.interfaces is not None:
             cut = lambda geom, x_all: sc.interfaces(x_all[geom.row], x_all[geom.col])  # noqa
+        # prescribed-head particles are boundary data, not a free surface of the flow: the
+        # conservative surface band is built only from free-surface particles that move
+        fixed_bits = 0
+        for bname, cond in sc.conditions:
+            if isinstance(cond, PrescribedHead):
+                fixed_bits |= 1 << names.index(bname)
+        movable = (p.tag & fixed_bits) == 0
+        if sc.mirror is not None:
+            movable &= sc.mirror[p.gid] < 0
         kw = {"keep_geometry": True} if self.averaging == "harmonic" else {}
-        try:
-            self.ops = SPHOperators(p, scheme=self.scheme, kernel=self.kernel,
-                                    anisotropic=self.needs_off, cut=cut,
-                                    surface_weights=self.surface_weights,
-                                    surface_threshold=self.surface_threshold, **kw)
-        except TypeError:  # an engine without keep_geometry keeps the geometry anyway
-            kw.clear()
-            self.ops = SPHOperators(p, scheme=self.scheme, kernel=self.kernel,
-                                    anisotropic=self.needs_off, cut=cut,
-                                    surface_weights=self.surface_weights,
-                                    surface_threshold=self.surface_threshold)
+        kw["surface_candidates"] = movable
+        self.ops = SPHOperators(p, scheme=self.scheme, kernel=self.kernel,
+                                anisotropic=self.needs_off, cut=cut,
+                                surface_weights=self.surface_weights,
+                                surface_threshold=self.surface_threshold, **kw)
         self.z = p.x[:, -1].copy()
         self.gravity_z = self.z if sc.gravity else np.zeros(p.n_local)
         # per-particle material data
@@ -668,9 +671,49 @@ class SeepageProblem:
                 local += float((_as_function(cond.q)(t) * self.flux_area[idx]).sum())
         return self.comm.allreduce(local)
 
-    def fixed_exchange_rate(self, div: np.ndarray) -> float:
-        """Water entering the domain through prescribed-head particles per unit time."""
-        return -self.comm.allreduce(float((self.p.volume * div)[self.fixed & ~self.mirror].sum()))
+    def fixed_exchange_rate(self, st: State) -> float:
+        """Water entering the domain through prescribed-head particles per unit time.
+
+        The pair fluxes of eq. (57) from prescribed-head particles j into free particles i,
+        as the receiving particles see them,
+
+        .. math:: Q_{in} = \sum_{i\,\text{free}} V_i \sum_{j\,\text{fixed}} w_{ij}\,
+                  \bar k_{ij} (H_j - H_i),
+
+        evaluated with the column-restricted Mats :math:`W_f = W\,\mathrm{diag}(\chi_{fixed})`
+        in the arithmetic-mean split. Whatever else changes the storage (the first-derivative
+        correction of eq. 57 and any pair asymmetry of disordered sets) is not booked here and
+        shows up as the balance error.
+        """
+        if not self.comm.allreduce(int((self.fixed & ~self.mirror).any())):
+            return 0.0
+        p = self.p
+        if getattr(self, "_W_fixed", None) is None:
+            chi = p.global_vector((self.fixed & ~self.mirror).astype(float))
+            self._W_fixed = {}
+            for c in self.ops.components:
+                Wf = self.ops.W[c].duplicate(copy=True)
+                Wf.diagonalScale(None, chi)
+                self._W_fixed[c] = Wf
+            self._ones = p.global_vector(np.ones(p.n_local))
+            self._t = [p.global_vector() for _ in range(4)]
+        free = ~self.fixed
+        H = p.global_vector(st.H)
+        total = np.zeros(p.n_local)
+        a, b, c_, kv = self._t
+        for c in self.ops.components:
+            fac = 1.0 if c[0] == c[1] else 2.0
+            kc = st.kr * self.ksat[:, c[0], c[1]]
+            kv.getArray()[:] = kc
+            Wf = self._W_fixed[c]
+            Wf.mult(H, a)
+            Wf.mult(self._ones, b)
+            tmp = p.global_vector(kc * st.H)
+            Wf.mult(tmp, c_)
+            Wf.mult(kv, tmp)
+            total += 0.5 * fac * (kc * a.getArray(readonly=True) - kc * st.H * b.getArray(
+                readonly=True) + c_.getArray(readonly=True) - st.H * tmp.getArray(readonly=True))
+        return self.comm.allreduce(float((p.volume * total)[free].sum()))
 
     def fixed_values(self, t: float, h: np.ndarray):
         """Set prescribed heads (in place)."""
@@ -909,6 +952,7 @@ class ExplicitSolver:
             div = pb.divergence(st, out)
             d = div.getArray()
             self._last_div = d.copy()
+            self._last_state = st
             r = (d + pb.sources(t)) / st.C
             r[pb.fixed] = 0.0
             d[:] = r
@@ -948,7 +992,7 @@ class ExplicitSolver:
                 if self._step_exchange is None:  # a PETSc TS type: book at the end rate
                     self.rate(t, u, self._tmp)
                     self._step_exchange = (pb.boundary_inflow_rate(t),
-                                           pb.fixed_exchange_rate(self._last_div))
+                                           pb.fixed_exchange_rate(self._last_state))
                 fin, bin_ = self._step_exchange
                 rec.balance["flux_in"] += fin * dt
                 rec.balance["boundary_in"] += bin_ * dt
@@ -992,7 +1036,7 @@ class ExplicitSolver:
     def book_step(self, t: float):
         """Boundary exchange rates of the step starting at t (leap-frog: from its rate)."""
         self._step_exchange = (self.pb.boundary_inflow_rate(t),
-                               self.pb.fixed_exchange_rate(self._last_div))
+                               self.pb.fixed_exchange_rate(self._last_state))
 
 
 class _LeapFrog:
