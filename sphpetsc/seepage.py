@@ -433,11 +433,8 @@ class HarmonicFluxTerm(FluxTerm):
         super().__init__(problem)
         self.name = "harmonic_mean"
         ops_ = problem.ops
-        g = ops_.geom
-        if g is None:
+        if ops_.geom is None:
             raise InputError("harmonic averaging needs the pair geometry (keep_geometry=True)")
-        # pair weights per component (scheme's, after the surface band), with diagonal
-        self.w = {c: ops_.W[c] for c in ops_.components}
 
     def apply(self, st, Hvec, out):
         pb = self.pb
@@ -696,11 +693,11 @@ class SeepageProblem:
                 Wf.diagonalScale(None, chi)
                 self._W_fixed[c] = Wf
             self._ones = p.global_vector(np.ones(p.n_local))
-            self._t = [p.global_vector() for _ in range(4)]
+            self._t = [p.global_vector() for _ in range(6)]
         free = ~self.fixed
-        H = p.global_vector(st.H)
         total = np.zeros(p.n_local)
-        a, b, c_, kv = self._t
+        a, b, c_, kv, H, tmp = self._t
+        H.getArray()[:] = st.H
         for c in self.ops.components:
             fac = 1.0 if c[0] == c[1] else 2.0
             kc = st.kr * self.ksat[:, c[0], c[1]]
@@ -708,7 +705,7 @@ class SeepageProblem:
             Wf = self._W_fixed[c]
             Wf.mult(H, a)
             Wf.mult(self._ones, b)
-            tmp = p.global_vector(kc * st.H)
+            tmp.getArray()[:] = kc * st.H
             Wf.mult(tmp, c_)
             Wf.mult(kv, tmp)
             total += 0.5 * fac * (kc * a.getArray(readonly=True) - kc * st.H * b.getArray(
