@@ -56,46 +56,6 @@ MPI_ENV = {
 
 
 # --------------------------------------------------------------------------------------------
-# particles: each rank generates only its own slice of the lattice
-# --------------------------------------------------------------------------------------------
-def _splitmix64(z: np.ndarray) -> np.ndarray:
-    """Counter-based hash (SplitMix64 finaliser): one independent stream per global index."""
-    z = z.astype(np.uint64) + np.uint64(0x9E3779B97F4A7C15)
-    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-    return z ^ (z >> np.uint64(31))
-
-
-def _uniform(gid: np.ndarray, stream: int, seed: int) -> np.ndarray:
-    """U[0, 1) from (seed, stream, gid): independent of how the gids are split over ranks."""
-    key = gid.astype(np.uint64) * np.uint64(4) + np.uint64(stream)
-    key = key ^ (np.uint64(seed) * np.uint64(0xD1B54A32D192ED03))
-    return (_splitmix64(key) >> np.uint64(11)).astype(np.float64) * (1.0 / 2.0**53)
-
-
-def lattice_slice(n_target: int, rank: int, size: int, *, jitter: float = 0.2, seed: int = 1):
-    """This rank's block of rows of a jittered ``nx × nx`` lattice on the unit square.
-
-    ``nx = round(sqrt(n_target))``, spacing ``dx = 1/nx``, particle (i, j) at
-    ``((i + 1/2) dx, (j + 1/2) dx)`` moved by ±``jitter``·dx in each direction, global id
-    ``j nx + i``. Rank ``r`` of ``size`` generates lattice rows ``[r ny/size, (r+1) ny/size)``.
-
-    Returns
-    -------
-    points (m, 2), gid (m,), dx, nx
-    """
-    nx = max(int(round(np.sqrt(n_target))), 2)
-    dx = 1.0 / nx
-    j0, j1 = rank * nx // size, (rank + 1) * nx // size
-    jj, ii = np.meshgrid(np.arange(j0, j1), np.arange(nx), indexing="ij")
-    gid = (jj * nx + ii).ravel().astype(np.int64)
-    pts = np.column_stack([(ii.ravel() + 0.5) * dx, (jj.ravel() + 0.5) * dx])
-    for axis in range(2):
-        pts[:, axis] += jitter * dx * (2.0 * _uniform(gid, axis, seed) - 1.0)
-    return pts, gid, dx, nx
-
-
-# --------------------------------------------------------------------------------------------
 # worker: one (N, ranks) case inside MPI
 # --------------------------------------------------------------------------------------------
 def _cpu_seconds() -> float:
@@ -139,15 +99,18 @@ def run_worker(n_target: int, reps: int, seed: int) -> dict:
     from petsc4py import PETSc
 
     from sphpetsc.assembly import SPHOperators
-    from sphpetsc.particles import DistributedParticles
+    from sphpetsc.particles import DistributedParticles, lattice_slice
 
     comm = MPI.COMM_WORLD
-    rank, size = comm.rank, comm.size
+    size = comm.size
     tmax = lambda t: comm.allreduce(t, op=MPI.MAX)  # noqa: E731
     rss = {}
 
     t0 = time.perf_counter()
-    pts, gid, dx, nx = lattice_slice(n_target, rank, size, seed=seed)
+    # each rank generates only its own block of a jittered lattice (sphpetsc.particles)
+    nx = max(int(round(np.sqrt(n_target))), 2)
+    dx = 1.0 / nx
+    pts, _, gid = lattice_slice(comm, [0.0, 0.0], [1.0, 1.0], dx, jitter=0.2, seed=seed)
     t_gen = tmax(time.perf_counter() - t0)
 
     comm.Barrier()
@@ -508,7 +471,8 @@ Reproduce (from the repository root):
 Jittered square lattice on the unit square: `nx = round(sqrt(N))`, `dx = 1/nx`, each
 particle moved by up to ±0.2·dx per axis (a counter-based hash of its global id, so the set
 does not depend on the number of ranks), V = dx², h = 1.3·dx, cubic spline kernel (support
-2h), scheme `lian2021` (eq. 52). Each rank generates only its own block of lattice rows;
+2h), scheme `lian2021` (eq. 52). Each rank generates only its own block of global ids
+(`sphpetsc.particles.lattice_slice`);
 `DistributedParticles(partition="rcb")` then re-partitions them.
 
 ## Set-up
