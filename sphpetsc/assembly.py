@@ -33,6 +33,7 @@ from petsc4py import PETSc
 from . import operators as ops
 from .errors import InputError
 from .kernels import get_kernel
+from .conservative import conservative_weights
 from .particles import DistributedParticles
 
 __all__ = ["SPHOperators", "csr_to_petsc"]
@@ -62,6 +63,11 @@ def _aij(comm, indptr, cols, data, n_local: int, n_global: int) -> PETSc.Mat:
     )
     A.assemble()
     return A
+
+
+#: scheme "conservative": rows whose support offset (see SPHOperators) is below this are made
+#: exact for quadratics; the others (truncated supports: free surfaces, cut interfaces) are not
+CONSERVATIVE_OFFSET_MAX = 0.2
 
 
 class _Pattern:
@@ -153,6 +159,13 @@ class SPHOperators:
             # eq. (68): D_surf = sum_j V_j W_ij (self included); < threshold: free surface
             wk = geom.Vj * ops._kernel_values(geom, self.kernel)
             self.dsurf = geom.rowsum(wk) + particles.volume * self.kernel.value(0.0, particles.h)
+            if scheme == "conservative":
+                # kernel-weighted centroid offset |sum_j V_j W_ij r_ji| / (h_i D_surf,i): about
+                # 0.25 or more on a truncated (free-surface) support, < 0.15 inside even on
+                # jittered sets
+                c1 = np.stack([geom.rowsum(wk * geom.rji[:, a]) for a in range(d)], axis=1)
+                self.support_offset = np.linalg.norm(c1, axis=1) / (particles.h * self.dsurf)
+                del c1
             del wk
             self.free_surface = self.dsurf < surface_threshold
             if surface_candidates is not None:
@@ -185,13 +198,17 @@ class SPHOperators:
                 plain = ops.second_derivative_weights(
                     geom, self.kernel, "espanol-revenga", gw=gw, components=self.components)
             gt = ops.normalised_gradients(geom, L, gw)
-            del gw
+            conservative = scheme == "conservative"
+            if not conservative:
+                del gw
             gws = ops.gradient_weights(geom, L, None, gt=gt)
             sws = ops.second_derivative_weights(
-                geom, self.kernel, scheme, L=L, gt=gt, report=self.report,
-                components=self.components,
+                geom, self.kernel, "lian2021" if conservative else scheme, L=L, gt=gt,
+                report=self.report, components=self.components,
             )
-            del gt, L
+            del gt
+            if not conservative:
+                del L
             if plain_band:
                 # eq. (72) on free-surface particles, with the plain kernel gradient (eq. 39
                 # weights) on every pair that touches the surface band (free-surface particles
@@ -205,7 +222,22 @@ class SPHOperators:
                     ow.w = np.where(on, plain[k].w, ow.w)
                     if ow.corr is not None:
                         ow.corr = np.where(touched[:, None], 0.0, ow.corr)
-                del plain, on
+                del plain
+            self.constrained = None
+            if conservative:
+                # symmetric pair coefficients closest to the (band-adjusted) eq. (52) ones that
+                # keep every fully supported moving row exact for quadratics
+                # (sphpetsc.conservative); the surface band's eq. (39) pairs start symmetric
+                movable = (np.ones(particles.n_local, bool) if surface_candidates is None
+                           else np.asarray(surface_candidates, bool))
+                self.constrained = movable & (self.support_offset < CONSERVATIVE_OFFSET_MAX)
+                sws = conservative_weights(
+                    particles, geom, self.kernel, sws, L, gw, self.components,
+                    symmetric_pairs=on if plain_band else None,
+                    constrained=self.constrained, report=self.report)
+                del L, gw
+            if plain_band:
+                del on
         t2 = time.perf_counter()
         with _EV_ASSEMBLY:
             n, N = particles.n_local, particles.n_global

@@ -25,7 +25,10 @@ Second derivatives (``second_derivatives``), components ordered xx, yy[, zz], xy
     ``"espanol-revenga"`` eq. (39),
     ``"lian2021"``        eq. (52) (the paper's corrected operator),
     ``"consistent"``      the local moment system of eq. (42), solved per particle for the
-    gradient and all second derivatives at once; exact for every quadratic field.
+    gradient and all second derivatives at once; exact for every quadratic field;
+    ``"conservative"``    symmetric pair coefficients (V_i w_ij = V_j w_ji, a pure pair flux)
+    closest to the symmetrised eq. (52) weights under the moment conditions of quadratic
+    exactness, found by one global solve (:mod:`sphpetsc.conservative`).
 
 Notes
 -----
@@ -51,6 +54,7 @@ from .kernels import Kernel, get_kernel
 __all__ = [
     "LAPLACIAN_SCHEMES",
     "SECOND_DERIVATIVE_SCHEMES",
+    "LOCAL_SECOND_DERIVATIVE_SCHEMES",
     "PairGeometry",
     "OperatorWeights",
     "components",
@@ -69,7 +73,9 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 LAPLACIAN_SCHEMES = ("brookshaw", "bui-nguyen")
-SECOND_DERIVATIVE_SCHEMES = ("espanol-revenga", "lian2021", "consistent")
+SECOND_DERIVATIVE_SCHEMES = ("espanol-revenga", "lian2021", "consistent", "conservative")
+#: the schemes whose pair weights are local (per row); "conservative" needs a global solve
+LOCAL_SECOND_DERIVATIVE_SCHEMES = SECOND_DERIVATIVE_SCHEMES[:3]
 
 #: condition number above which a particle's normalisation matrix L (eq. 36) is not inverted
 L_COND_MAX = 1.0e8
@@ -551,6 +557,10 @@ def second_derivative_weights(
     for c in comps:
         if c not in all_comps:
             raise InputError(f"unknown component {c!r}; valid: {all_comps}")
+    if scheme == "conservative":
+        raise InputError(
+            "the 'conservative' weights need a global solve over all particles: build them "
+            "with sphpetsc.assembly.SPHOperators (or call operators.second_derivatives)")
     if scheme == "espanol-revenga":
         F = _F_hat(geom, _grad_w(geom, kernel) if gw is None else gw)
         return [OperatorWeights(geom.Vj * _D(geom, m, n) * F) for m, n in comps]
@@ -711,6 +721,8 @@ def second_derivatives(points, volumes, h, f, scheme: str = "lian2021", kernel: 
             f"unknown second-derivative scheme {scheme!r}; valid schemes: "
             f"{', '.join(SECOND_DERIVATIVE_SCHEMES)}"
         )
+    if scheme == "conservative":
+        return _conservative_serial(points, volumes, h, f, kernel)
     x, geom, k = _setup(points, volumes, h, kernel)
     f = _field(f, len(x))
     L = gw = None
@@ -720,3 +732,28 @@ def second_derivatives(points, volumes, h, f, scheme: str = "lian2021", kernel: 
         grads = [g.csr(geom) for g in gradient_weights(geom, L, gw)]
     ws = second_derivative_weights(geom, k, scheme, L=L, gw=gw)
     return np.stack([_apply(geom, ow, f, grads) for ow in ws], axis=1)
+
+
+def _conservative_serial(points, volumes, h, f, kernel):
+    """``second_derivatives(scheme="conservative")``: the Mats of
+    :class:`~sphpetsc.assembly.SPHOperators` on one rank (the weights need a global solve)."""
+    from mpi4py import MPI
+
+    from .assembly import SPHOperators
+    from .particles import DistributedParticles
+
+    x, v, hh = validate_particles(points, volumes, h)
+    f = _field(f, len(x))
+    p = DistributedParticles(MPI.COMM_SELF, x, v, hh, partition="none")
+    try:
+        o = SPHOperators(p, scheme="conservative", kernel=kernel, anisotropic=True)
+        fv = p.global_vector(f[p.gid])
+        out = np.empty((len(x), len(o.components)))
+        t = o.new_vector()
+        for q, c in enumerate(o.components):
+            o.second_derivative(c, fv, t)
+            out[p.gid, q] = t.getArray(readonly=True)
+        o.destroy()
+    finally:
+        p.destroy()
+    return out

@@ -186,16 +186,23 @@ class DistributedParticles:
 
     # ---------------------------------------------------------------------------------------
     def _check(self, x, v, h, first):
+        """Bad input raises the same InputError on every rank (collective), never a hang."""
+        msg = None
         for name, arr in (("coordinate", x), ("volume", v), ("smoothing length h", h)):
-            bad = ~np.isfinite(arr.reshape(len(arr), -1)).all(axis=1)
+            bad = ~np.isfinite(arr).all(axis=tuple(range(1, arr.ndim)))
             if bad.any():
-                i = int(np.argmax(bad))
-                raise InputError(f"particle {first + i}: non-finite {name}")
-        for name, arr in (("volume", v), ("smoothing length h", h)):
-            bad = arr <= 0
-            if bad.any():
-                i = int(np.argmax(bad))
-                raise InputError(f"particle {first + i}: {name} must be > 0, got {arr[i]}")
+                msg = f"particle {first + int(np.argmax(bad))}: non-finite {name}"
+                break
+        if msg is None:
+            for name, arr in (("volume", v), ("smoothing length h", h)):
+                bad = arr <= 0
+                if bad.any():
+                    i = int(np.argmax(bad))
+                    msg = f"particle {first + i}: {name} must be > 0, got {arr[i]}"
+                    break
+        msgs = [m for m in self.comm.allgather(msg) if m is not None]
+        if msgs:
+            raise InputError(msgs[0])
 
     def _make_swarm(self, x, v, h, region, tag, gid, owners):
         sw = PETSc.DMSwarm().create(comm=self.comm)

@@ -274,7 +274,7 @@ def test_cond_test_matches_numpy_cond():
         assert 0 < expected.sum() < len(M)
 
 
-@pytest.mark.parametrize("scheme", ops.SECOND_DERIVATIVE_SCHEMES)
+@pytest.mark.parametrize("scheme", ops.LOCAL_SECOND_DERIVATIVE_SCHEMES)
 def test_component_subset_equals_full_set(small_set, scheme):
     from sphpetsc.kernels import get_kernel
 

@@ -31,6 +31,10 @@ def test_operators_equal_on_1_2_3_ranks(tmp_path):
     assert all(g > 0 for g in summaries[2]["ghosts_per_rank"])
     for key, ref in results[1].items():
         scale = np.abs(ref).max()
+        # the local schemes are bitwise-stable sums (1e-12); "conservative" weights come from
+        # one global sparse-direct solve whose ordering depends on the partition: measured
+        # differences 2-3e-12 of the largest value on 2 and 3 ranks, hence 1e-11 for it
+        tol = 1e-11 if key.startswith("conservative") else 1e-12
         for n in (2, 3):
-            np.testing.assert_allclose(results[n][key], ref, rtol=0, atol=1e-12 * scale,
+            np.testing.assert_allclose(results[n][key], ref, rtol=0, atol=tol * scale,
                                        err_msg=f"{key} on {n} ranks")
