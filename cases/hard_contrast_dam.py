@@ -44,7 +44,11 @@ EXPLICIT = dict(t_end=0.5)
 INTEGRATORS = [("explicit", None), *IMPLICIT]
 TEST_INTEGRATORS = INTEGRATORS
 FORCED_DT0 = 20.0
-FORCED_MAX_IT = 3
+#: the Newton iteration count of the first step does not fall with dt (the boundary heads jump
+#: at t = 0), so the forced failure is the head-change acceptance test (-seepage_dh_max): the
+#: oversized first step changes h by more than that and is cut until it does not
+FORCED_MAX_IT = 50
+FORCED_OPTIONS = {"seepage_dh_max": "1.5"}
 
 
 @lru_cache(maxsize=4)

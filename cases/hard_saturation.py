@@ -43,7 +43,11 @@ FULL_WATER = dict(FULL, storage="water")
 INTEGRATORS = IMPLICIT  # explicit: t_end / explicit_dt_saturated steps (table notes)
 TEST_INTEGRATORS = IMPLICIT  # explicit: ~1.7e5 steps at dx = 0.05 (bench only)
 FORCED_DT0 = 1.0  # day
-FORCED_MAX_IT = 5
+#: the Newton iteration count of the first step does not fall with dt (the boundary heads jump
+#: at t = 0), so the forced failure is the head-change acceptance test (-seepage_dh_max): the
+#: oversized first step changes h by more than that and is cut until it does not
+FORCED_MAX_IT = 50
+FORCED_OPTIONS = {"seepage_dh_max": "0.5"}
 STORAGE = {"table1": C_TABLE1, "water": C_WATER}
 
 

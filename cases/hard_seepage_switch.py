@@ -33,14 +33,18 @@ from sphpetsc.solvers import make_solver  # noqa: E402
 
 # ---- Parameters -------------------------------------------------------------------------------
 H_LOW, H_PEAK, TAIL = 0.2, 0.8, 0.2
-# The implicit solvers stall while the face switches (dx = 0.2: Newton dt -> 3e-10 day at
-# t = 0.496 day, 1117 rejections; dx = 0.1: Newton 24,051 steps, 163 s): CI runs explicit only.
+# TEST (dx = 0.2): every integrator in CI (measured: Picard 384 steps, modified Picard 470,
+# Newton 207, explicit; modified Picard balance 9.9e-9). The stall recorded here before (Newton
+# dt -> 3e-10 day) no longer occurs after the step-control fixes of sphpetsc.implicit.
 TEST = dict(dx=0.2, period=1.0, t_end=2.0, n_out=4, dt_max=0.01)
 FULL = dict(dx=0.1, period=1.0, t_end=2.0, n_out=8, dt_max=0.05)
 INTEGRATORS = ALL
-TEST_INTEGRATORS = ALL[:1]
+TEST_INTEGRATORS = ALL
 FORCED_DT0 = 0.5
-FORCED_MAX_IT = 3
+#: -snes_max_it 3 recovers too but takes 8005 steps (4671 rejections, 20 s): the forced failure
+#: is the head-change acceptance test instead (-seepage_dh_max, see sphpetsc.implicit)
+FORCED_MAX_IT = 50
+FORCED_OPTIONS = {"seepage_dh_max": "0.1"}
 
 
 def upstream_head(period):

@@ -26,12 +26,18 @@ Switching boundaries (seepage face, ponding, spring) use an active set within th
 particle whose head exceeds its limit becomes a prescribed-head particle at the limit; an
 active particle is released when water would flow *into* the domain through it (its
 residual as a free particle is positive: it would rise above the limit). The step is
-re-solved until the set no longer changes (at most ``-seepage_active_set_its``, 10).
+re-solved until the set no longer changes (at most ``-seepage_active_set_its``, 10; a set
+that has not settled by then rejects the step, which is retried with a smaller dt).
 
 Time step: adaptive — grows by ``-seepage_dt_grow`` (1.5) when SNES converges in fewer than
 ``-seepage_easy_its`` (4) iterations, is cut by ``-seepage_dt_cut`` (0.5) and the step retried
 when SNES or KSP diverges (at most ``-seepage_max_retries`` times, then a SolverError), never
 steps past an output time, and is bounded by ``-seepage_dt_max``. Every rejection is counted.
+With ``-seepage_dh_max D`` (m; default off) a converged step whose largest pressure-head change
+over the moving particles exceeds D is rejected too and retried with dt scaled by
+min(cut, 0.8 D / dh): the head-change acceptance test of HYDRUS/PFLOTRAN-style codes, which
+also lets an oversized first dt fail and be cut where the Newton iteration count does not
+depend on dt.
 """
 
 from __future__ import annotations
@@ -40,6 +46,7 @@ import logging
 import time
 
 import numpy as np
+from mpi4py import MPI
 from petsc4py import PETSc
 
 from .errors import InputError, SolverError
@@ -48,6 +55,9 @@ from .seepage import RunRecorder, Scene, SeepageProblem, _describe
 __all__ = ["ImplicitSolver", "METHODS"]
 
 log = logging.getLogger(__name__)
+
+#: a CONVERGED_SNORM_RELATIVE solve is accepted only if |F| fell at least by this factor
+SNORM_MIN_DECREASE = 1e-3  # true snorm stops of modified Picard: |F| ratio 1e-6 (measured)
 
 METHODS = {"picard": ("h", "picard"), "modified-picard": ("mixed", "picard"),
            "newton": ("mixed", "newton")}
@@ -83,6 +93,9 @@ class ImplicitSolver:
         self.cut = opts.getReal("dt_cut", 0.5)
         self.easy = opts.getInt("easy_its", 6)
         self.max_retries = opts.getInt("max_retries", 12)
+        self.dh_max = opts.getReal("dh_max", np.inf)
+        if not self.dh_max > 0:
+            raise InputError(f"-seepage_dh_max must be > 0, got {self.dh_max}")
         self.active_its = opts.getInt("active_set_its", 10)
         self.progress_every = opts.getReal("progress", 5.0)
         self.scene, self.p, self.comm = pb.scene, pb.p, pb.comm
@@ -96,6 +109,7 @@ class ImplicitSolver:
             "-seepage_dt0": self.dt0, "-seepage_dt_max": self.dt_max,
             "-seepage_dt_grow": self.grow, "-seepage_dt_cut": self.cut,
             "-seepage_easy_its": self.easy, "-seepage_max_retries": self.max_retries,
+            "-seepage_dh_max": self.dh_max,
             "-seepage_active_set_its": self.active_its, **self.pb.option_values()})
 
     # ---- set-up ------------------------------------------------------------------------------
@@ -110,6 +124,7 @@ class ImplicitSolver:
         snes.setFunction(self._residual, p.global_vector())
         snes.setJacobian(self._jacobian, self.J, self.J)
         snes.setTolerances(rtol=1e-10, atol=1e-10, max_it=50)
+        snes.setConvergenceHistory(length=100, reset=True)  # |F| per iteration: _false_snorm
         # backtracking by default for every method: measured on the Muskat dam (dx 0.18 m,
         # 0.1 day) modified Picard needs 3154 rejected steps with 'basic', 62 with 'bt'
         ls_default = "bt"
@@ -270,6 +285,23 @@ class ImplicitSolver:
         Wt.diagonalScale(tmp, kvec)
         P.axpy(0.5 * fac, Wt, structure=_SUBSET)
 
+    def _false_snorm(self, reason) -> bool:
+        """SNES reports CONVERGED_SNORM_RELATIVE when a failed line search leaves a tiny step.
+
+        Measured on hard_seepage_switch: after an active-set release the re-solve's line
+        search found no decrease (|F| 8.6e-2 before and after) and SNES returned "converged"
+        after 0 iterations; accepting that step leaked 3.4e-5 m3 (balance error 6.8e-4).
+        A snorm convergence counts only if |F| is below ``SNORM_MIN_DECREASE`` times the
+        initial |F| of the step's first sweep (an already converged re-solve passes).
+        """
+        hist = self.snes.getConvergenceHistory()[0]
+        if self._f0_step is None and len(hist):
+            self._f0_step = float(hist[0])
+        if reason != PETSc.SNES.ConvergedReason.CONVERGED_SNORM_RELATIVE:
+            return False
+        bad = len(hist) == 0 or hist[-1] > SNORM_MIN_DECREASE * self._f0_step
+        return bad
+
     # ---- one step with the active set ---------------------------------------------------------
     def _solve_step(self, h0: np.ndarray) -> tuple[bool, int, int, str]:
         """Solve the step from h0 (initial guess); returns (ok, snes its, ksp its, reason)."""
@@ -281,6 +313,7 @@ class ImplicitSolver:
         # warm start: the active set of the last accepted step (reset after a failure)
         if self._reset_active:
             self.active[:] = False
+        self._f0_step = None
         for sweep in range(self.active_its):
             self.snes.solve(None, x)
             reason = self.snes.getConvergedReason()
@@ -288,6 +321,8 @@ class ImplicitSolver:
             total_lin += self.snes.getLinearSolveIterations()
             if reason <= 0:
                 return False, total_its, total_lin, str(reason)
+            if self._false_snorm(reason):
+                return False, total_its, total_lin, "snorm-without-decrease"
             h = x.getArray(readonly=True)
             if not np.isfinite(h).all():
                 return False, total_its, total_lin, "non-finite"
@@ -306,7 +341,10 @@ class ImplicitSolver:
                 changed += int(over.sum() + release.sum())
             if not self.comm.allreduce(changed):
                 return True, total_its, total_lin, str(reason)
-        return True, total_its, total_lin, "active-set-not-settled"
+        # the last sweep changed the set after its solve: that solution does not belong to the
+        # set the balance would book (measured: 3.5e-4 balance error on the switching face
+        # when such steps were accepted); reject the step, a smaller dt settles it
+        return False, total_its, total_lin, "active-set-not-settled"
 
     # ---- run ----------------------------------------------------------------------------------
     def run(self, outdir=None, *, t_end: float | None = None) -> dict:
@@ -340,6 +378,15 @@ class ImplicitSolver:
                     ok, its, lin, reason = self._solve_step(h)
                 nonlinear += its
                 linear += lin
+                scale = self.cut
+                if ok and np.isfinite(self.dh_max):
+                    moving = ~pb.fixed
+                    x = self._x.getArray(readonly=True)
+                    dh = comm.allreduce(float(np.abs(x[moving] - self.h_old[moving]).max(
+                        initial=0.0)), op=MPI.MAX)
+                    if dh > self.dh_max:
+                        ok, reason = False, f"dh {dh:.3g} > dh_max"
+                        scale = min(self.cut, 0.8 * self.dh_max / dh)
                 if ok:
                     self._reset_active = False
                     break
@@ -352,7 +399,7 @@ class ImplicitSolver:
                         f"(last dt = {dt:.3g}, SNES reason {reason}); last good output kept")
                 log.info("step rejected at t = %g (dt = %.3g, reason %s): cutting dt", t, dt,
                          reason)
-                dt *= self.cut
+                dt *= scale
             h_new = self._x.getArray(readonly=True).copy()
             # book the boundary exchange of the step (backward Euler: end-of-step rates)
             r = self._free_residual(h_new)

@@ -792,7 +792,7 @@ class SeepageProblem:
         return q
 
     def stable_dt(self, h: np.ndarray, cfl: float) -> float:
-        """Eq. (66) with the current C̃ and the permeability the particle actually sees.
+        r"""Eq. (66) with the current C̃ and the permeability the particle actually sees.
 
         .. math:: \Delta t \le C_{CFL} \min_i \tilde C_i \hbar_i^2 / k^{eff}_i, \qquad
                   k^{eff}_i = \max\Big(k_i,\ \frac{\sum_m \tfrac12[k^{mm}_i (W^{mm}1)_i

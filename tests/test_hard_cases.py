@@ -170,15 +170,10 @@ def test_matches_reference(name, integrator):
            f"error {e:.3g} > {ERR_TOL[name]:g} ({res['ref'].what})")
 
 
-FORCED_XFAIL = {
-    "contrast_dam": "no failure can be forced by dt alone: the first step (prescribed heads "
-                    "jump at t = 0) needs >= 4 SNES its (and > 10 KSP its) at every dt down to "
-                    "5e-3 s, and 4 SNES its suffice at dt = t_end = 20 s",
-    "seepage_switch": "the implicit solvers stall on this case (see the case's TEST)",
-    "saturation": "no failure can be forced by dt alone: the first step needs >= 5 SNES its "
-                  "at every dt down to 2.4e-4 day (-snes_max_it 4: 13 cuts, SolverError), and "
-                  "5 its suffice at dt = t_end = 1.5 day",
-}
+#: cases whose forced failure cannot be produced (none left: where the Newton iteration count
+#: does not fall with dt - saturation, contrast_dam, seepage_switch - the case forces the
+#: failure with the head-change acceptance test -seepage_dh_max instead of -snes_max_it)
+FORCED_XFAIL: dict = {}
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -189,7 +184,12 @@ def test_recovers_from_forced_failure(name):
     s = f["summary"]
     assert s["rejected_steps"] >= 1
     assert f["finite"]
-    assert s["water_balance_error"] < 1e-5  # measured <= 1.2e-6 (evaporation), else < 1e-8
+    # the forced run (modified Picard) keeps the balance of the unforced one: < 1e-5
+    # (measured <= 1.2e-6, evaporation), or within 2x where the scheme itself is not
+    # conservative (contrast_dam, lian2021: 5.3e-4 forced and unforced)
+    rows = results(name)["rows"]
+    unforced = rows["modified-picard"]["balance"] if "modified-picard" in rows else 0.0
+    assert s["water_balance_error"] < max(1e-5, 2 * unforced)
     # the recovered run gives the answer of the unforced implicit runs (within the tolerance)
     best = min(r["error"] for k, r in results(name)["rows"].items() if k != "explicit")
     assert abs(f["error"] - best) <= ERR_TOL[name]
