@@ -56,7 +56,8 @@ def _jsonable(v):
         return str(v)
 
 
-def one(name: str, integrator: str, method: str | None, variant: str) -> dict:
+def one(name: str, integrator: str, method: str | None, variant: str,
+        extra: int | None = None) -> dict:
     """Run one case × integrator in this process (the child side); returns the row."""
     import petsc4py
     petsc4py.init([sys.argv[0]])
@@ -72,11 +73,18 @@ def one(name: str, integrator: str, method: str | None, variant: str) -> dict:
         row = {"integrator": "forced (mod. Picard)", "ok_run": True, "steps": s["steps"],
                "rejected": s["rejected_steps"], "nonlinear": s["nonlinear_iterations"],
                "linear": s["linear_iterations"], "balance": s["water_balance_error"],
+               "balance_discrete": s.get("water_balance_error_discrete"),
                "wall": s["wall_time"], "finite": bool(np.isfinite(sim.h_final).all())}
         lo, hi = mod.bounds(sim, params)
         row["bound_violation"] = float(max(np.max(lo - sim.h_final),
                                            np.max(sim.h_final - hi), 0.0))
         row["error"] = float(ref(sim))
+    elif extra is not None:  # a case's EXTRA configuration: (integrator, method, options, label)
+        integ, meth, options, label = mod.EXTRA[extra]
+        row = hc.evaluate(mod, integ, meth, params, reference=ref, options=options)
+        row["integrator"] = label
+        row.pop("solver", None)
+        row.pop("summary", None)
     else:
         row = hc.evaluate(mod, integrator, method, params, reference=ref)
         row.pop("solver", None)
@@ -88,6 +96,8 @@ def one(name: str, integrator: str, method: str | None, variant: str) -> dict:
 def run_child(name, integrator, method, variant, timeout):
     cmd = [sys.executable, str(Path(__file__).resolve()), "--one", name, integrator,
            method or "-", variant]
+    if integrator.startswith("extra"):
+        cmd[-4:-1] = [name, "extra", integrator[5:]]
     try:
         p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
     except subprocess.TimeoutExpired:
@@ -104,7 +114,7 @@ def passed(name, row):
     if not row.get("ok_run"):
         return False
     ok = row["finite"] and (row["bound_violation"] or 0.0) <= BOUND_TOL[name]
-    if row["integrator"] in ("modified-picard", "newton", "forced (mod. Picard)"):
+    if row["integrator"].startswith(("modified-picard", "newton", "forced (mod. Picard)")):
         ok &= row["balance"] < 1e-6
     if row["integrator"].startswith("forced"):
         ok &= row["rejected"] >= 1
@@ -135,7 +145,10 @@ def main():
     a = ap.parse_args()
     if a.one:
         name, integrator, method, variant = a.one
-        row = one(name, integrator, None if method == "-" else method, variant)
+        if integrator == "extra":
+            row = one(name, integrator, None, variant, extra=int(method))
+        else:
+            row = one(name, integrator, None if method == "-" else method, variant)
         print("ROW " + json.dumps(row), flush=True)
         return
     names = a.cases.split(",")
@@ -144,6 +157,8 @@ def main():
         mod = load(name)
         for integrator, method in mod.INTEGRATORS:
             jobs.append((name, integrator, method))
+        for k, _ in enumerate(getattr(mod, "EXTRA", [])):
+            jobs.append((name, f"extra{k}", None))
         jobs.append((name, "forced", None))
     with ThreadPoolExecutor(a.jobs) as ex:
         rows = list(ex.map(lambda j: (j[0], run_child(j[0], j[1], j[2], a.variant, a.timeout)),
@@ -165,17 +180,25 @@ def write(rows, a):
         "run at least one rejected step. Picard (h form) is not mass-conservative in time; its "
         "balance error is reported, not required.",
         "",
+        "Two balance errors: *balance err* is the physical one, storage change against the "
+        "water booked through the boundaries (prescribed-head pair fluxes, fluxes, seepage, "
+        "runoff). *discrete bal.* (implicit runs) removes the spatial scheme's own source, "
+        "sum over moving particles of V_i div_i minus the booked boundary pair fluxes: it is "
+        "the balance of the discrete system the time integrator solves, what the modified "
+        "Picard method of Celia et al. (1990) guarantees. The two differ only where the "
+        "operator is not conservative (eq. 57 lian2021 on multi-resolution particles).",
+        "",
         "| case | integrator | passed | steps | rejected | SNES its | KSP its | balance err | "
-        "bound viol. (m) | error vs ref | wall (s) | notes |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "discrete bal. | bound viol. (m) | error vs ref | wall (s) | notes |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     refs = {}
     for name, r in rows:
         if r.get("reference"):
             refs[name] = r["reference"]
         if not r.get("ok_run"):
-            lines.append(f"| {name} | {r['integrator']} | **no** | – | – | – | – | – | – | – | – |"
-                         f" {r.get('error_message', '')} |")
+            lines.append(f"| {name} | {r['integrator']} | **no** | – | – | – | – | – | – | – | – "
+                         f"| – | {r.get('error_message', '')} |")
             continue
         notes = []
         for k in ("dt_ratio", "explicit_dt_saturated", "front_depth", "h_top_particle", "switched_on", "switched_off",
@@ -185,7 +208,8 @@ def write(rows, a):
         lines.append(
             f"| {name} | {r['integrator']} | {'yes' if passed(name, r) else '**no**'} | "
             f"{fmt(r['steps'])} | {fmt(r['rejected'])} | {fmt(r.get('nonlinear'))} | "
-            f"{fmt(r.get('linear'))} | {fmt(r['balance'])} | {fmt(r['bound_violation'])} | "
+            f"{fmt(r.get('linear'))} | {fmt(r['balance'])} | {fmt(r.get('balance_discrete'))} | "
+            f"{fmt(r['bound_violation'])} | "
             f"{fmt(r.get('error'))} | {fmt(r['wall'], '.1f')} | {'; '.join(notes)} |")
     lines += ["", "References (error column):", ""]
     lines += [f"- {name}: {what}" for name, what in refs.items()]

@@ -120,6 +120,7 @@ def evaluate(module, integrator: str, method: str | None, params: dict, *, refer
     row.update(ok_run=True, steps=s["steps"], rejected=s.get("rejected_steps", 0),
                nonlinear=s.get("nonlinear_iterations"), linear=s.get("linear_iterations"),
                balance=s["water_balance_error"], wall=s["wall_time"],
+               balance_discrete=s.get("water_balance_error_discrete"),
                finite=bool(np.isfinite(h).all()), summary=s)
     b = module.bounds(sim, params)
     if b is None:

@@ -42,6 +42,13 @@ FULL = dict(n_core=800, n_shell=2000, t_end=40.0, n_out=2, dt0=1e-2)
 #: the explicit run (eq. 66 dt ~1e-4 s) only to t = 0.5 s: stability, not the steady state
 EXPLICIT = dict(t_end=0.5)
 INTEGRATORS = [("explicit", None), *IMPLICIT]
+#: bench-only rows with other operators: (integrator, method, PETSc options, label). Eq. (39)
+#: is conservative and monotone; "conservative" is conservative and exact for quadratics but
+#: has negative pair conductances (sphpetsc.conservative)
+EXTRA = [("implicit", "modified-picard", {"seepage_scheme": "espanol-revenga"},
+          "modified-picard, eq. 39"),
+         ("implicit", "modified-picard", {"seepage_scheme": "conservative"},
+          "modified-picard, conservative")]
 TEST_INTEGRATORS = INTEGRATORS
 FORCED_DT0 = 20.0
 #: the Newton iteration count of the first step does not fall with dt (the boundary heads jump

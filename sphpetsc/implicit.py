@@ -355,6 +355,7 @@ class ImplicitSolver:
         h[pb.mirror] = 0.0
         pb.fixed_values(0.0, h)
         rec = RunRecorder(pb, outdir, h)
+        rec.scheme_source = 0.0
         pb.apply_limits(0.0, h, rec.balance)
         rec.storage0 = pb.storage(h)
         t, dt = 0.0, self.dt0
@@ -407,7 +408,11 @@ class ImplicitSolver:
             fixed = pb.fixed & ~pb.mirror
             # water entering through prescribed-head particles = what their free residual
             # says they would have to lose: -sum V (div)  (their storage is not counted)
-            rec.balance["boundary_in"] += pb.fixed_exchange_rate(self._last_state) * dt
+            exchange = pb.fixed_exchange_rate(self._last_state)
+            rec.balance["boundary_in"] += exchange * dt
+            moving = ~pb.fixed
+            rec.scheme_source += (comm.allreduce(float((V[moving] * self._last_div[moving])
+                                                       .sum())) - exchange) * dt
             rec.balance["flux_in"] += pb.boundary_inflow_rate(self.t_new) * dt
             for idx, _upper, key in pb.limits():
                 act = idx[self.active[idx]]

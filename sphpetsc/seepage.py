@@ -858,6 +858,8 @@ class RunRecorder:
         self.pb = pb
         sc, p = pb.scene, pb.p
         self.balance = {k: 0.0 for k in self.KEYS}
+        #: booked by the implicit solver (None: not measured)
+        self.scheme_source = None
         self.storage0 = pb.storage(h0)
         self.records = []
         self.writer = self.probes = None
@@ -883,6 +885,12 @@ class RunRecorder:
                     b["runoff"], b["spring_out"], 1e-300)
         rec = {"time": t, "storage_change": dS, **b, "net_inflow": net,
                "balance_error_rel": abs(dS - net) / scale}
+        if self.scheme_source is not None:
+            # the spatial scheme's own source (sum over moving particles of V_i div_i minus
+            # the booked boundary pair fluxes): nonzero for a non-conservative operator.
+            # Without it, the balance of the discrete system the time integrator solves.
+            rec["scheme_source"] = self.scheme_source
+            rec["balance_error_discrete_rel"] = abs(dS - net - self.scheme_source) / scale
         self.records.append(rec)
         if self.writer is not None:
             with _EV_OUTPUT:
@@ -896,6 +904,10 @@ class RunRecorder:
         summary["water_balance"] = self.records
         summary["water_balance_error"] = (self.records[-1]["balance_error_rel"]
                                           if self.records else None)
+        if self.records and "balance_error_discrete_rel" in self.records[-1]:
+            summary["water_balance_error_discrete"] = \
+                self.records[-1]["balance_error_discrete_rel"]
+            summary["scheme_source"] = self.records[-1]["scheme_source"]
         if self.writer is not None:
             self.writer.close(summary)
         return summary
