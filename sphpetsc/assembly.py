@@ -113,6 +113,10 @@ class SPHOperators:
         off-diagonal ones when ``anisotropic``.
     cut : optional callable ``cut(x_i, x_j) -> bool mask`` removing pairs that cross an
         impermeable interface (eq. 73 by cut pairs) before any weight is computed.
+    surface_threshold, surface_offset : a free-surface particle (eq. 68/72) has
+        :math:`D_{surf} <` ``surface_threshold`` and, unless ``surface_offset`` is None, a
+        kernel-weighted centroid offset :math:`|\sum_j V_j W_{ij}\mathbf{r}_{ji}|/(h_i D_{surf})`
+        above ``surface_offset`` (a one-sided support).
     keep_geometry : keep the pair geometry as ``self.geom`` (≈ 50 B per pair, more than the
         Mats); by default it is freed after assembly and ``self.geom`` is ``None``.
     """
@@ -127,6 +131,7 @@ class SPHOperators:
         cut=None,
         surface_weights: str = "scheme",
         surface_threshold: float = 0.95,
+        surface_offset: float | None = 0.15,
         surface_candidates: np.ndarray | None = None,
         keep_geometry: bool = False,
     ):
@@ -159,15 +164,18 @@ class SPHOperators:
             # eq. (68): D_surf = sum_j V_j W_ij (self included); < threshold: free surface
             wk = geom.Vj * ops._kernel_values(geom, self.kernel)
             self.dsurf = geom.rowsum(wk) + particles.volume * self.kernel.value(0.0, particles.h)
-            if scheme == "conservative":
-                # kernel-weighted centroid offset |sum_j V_j W_ij r_ji| / (h_i D_surf,i): about
-                # 0.25 or more on a truncated (free-surface) support, < 0.15 inside even on
-                # jittered sets
-                c1 = np.stack([geom.rowsum(wk * geom.rji[:, a]) for a in range(d)], axis=1)
-                self.support_offset = np.linalg.norm(c1, axis=1) / (particles.h * self.dsurf)
-                del c1
-            del wk
+            # kernel-weighted centroid offset |sum_j V_j W_ij r_ji| / (h_i D_surf,i): 0.25 or
+            # more on a truncated (free-surface) support, < 0.15 inside even on jittered sets
+            c1 = np.stack([geom.rowsum(wk * geom.rji[:, a]) for a in range(d)], axis=1)
+            self.support_offset = np.linalg.norm(c1, axis=1) / (particles.h * self.dsurf)
+            del c1, wk
             self.free_surface = self.dsurf < surface_threshold
+            if surface_offset is not None:
+                # eq. (68) alone flags interior particles of disordered sets, whose D_surf
+                # fluctuates (measured: unrelaxed random points, most of the set), and they
+                # then get eq. (72)'s uncorrected weights: a truncated support is also
+                # one-sided
+                self.free_surface &= self.support_offset > surface_offset
             if surface_candidates is not None:
                 # ``surface_candidates``: the particles that move (not prescribed). A
                 # prescribed particle stays a free-surface particle only if a moving neighbour
