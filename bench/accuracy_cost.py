@@ -10,8 +10,10 @@ Two problems with exact solutions, every configuration measured in this one run:
   outside the square; error at t = 0.05 relative to max |h_exact(t)|. Particle sets: square
   lattice and Lloyd-relaxed Voronoi (15 iterations), four resolutions each.
 
-Integrators: explicit leap-frog (eq. 62, CFL dt of eq. 66), implicit Picard (h form),
-modified Picard (mixed form) and Newton at three time steps; schemes eq. (39) (≡ eq. 37 for
+Integrators: explicit leap-frog (eq. 62, CFL dt of eq. 66), implicit backward-Euler Picard
+(h form), modified Picard (mixed form) and Newton, and Crank-Nicolson (Newton,
+``-seepage_theta 0.5``), each at four time steps; plus one finer 2D lattice (n = 160) with
+the second-order schemes, explicit and Crank-Nicolson only; schemes eq. (39) (≡ eq. 37 for
 isotropic problems: the trace of eq. 39 is eq. 37), eq. (52) `lian2021`, and `consistent`.
 Cost = set-up + solve wall time on one rank. Writes docs/accuracy-cost.md and
 docs/img/accuracy_cost.png with the Pareto front (no configuration both cheaper and more
@@ -102,6 +104,8 @@ def run_one(make_scene, err_fn, integ: str, scheme: str, dt: float | None):
     sc = make_scene()
     if integ == "explicit":
         sim = ExplicitSolver(sc, scheme=scheme)
+    elif integ == "crank-nicolson":
+        sim = ImplicitSolver(sc, method="newton", scheme=scheme, dt0=dt, dt_max=dt, theta=0.5)
     else:
         sim = ImplicitSolver(sc, method=integ, scheme=scheme, dt0=dt, dt_max=dt)
     s = sim.run(None)
@@ -126,19 +130,31 @@ def main():
     res1d = (10, 20) if a.quick else (10, 20, 40, 80)
     dts2d = (2e-3, 5e-4) if a.quick else (5e-3, 1e-3, 2e-4, 4e-5)
     dts1d = (2e-2, 5e-3) if a.quick else (5e-2, 1e-2, 2e-3, 4e-4)
-    integrators = ("explicit", "picard", "modified-picard", "newton")
+    integrators = ("explicit", "picard", "modified-picard", "newton", "crank-nicolson")
     rows = []
     problems = []
     for n in res1d:
-        problems.append(("1D", "lattice", n, lambda n=n: scene_1d(n), error_1d, dts1d))
+        problems.append(("1D", "lattice", n, lambda n=n: scene_1d(n), error_1d, dts1d, None))
     for kind in ("lattice", "voronoi"):
         for n in res2d:
-            problems.append(("2D", kind, n, lambda k=kind, n=n: scene_2d(k, n), error_2d, dts2d))
-    for prob, kind, n, make, err, dts in problems:
+            problems.append(("2D", kind, n, lambda k=kind, n=n: scene_2d(k, n), error_2d, dts2d,
+                             None))
+    if not a.quick:
+        # one finer 2D lattice, only where the 0.01 % target can be met: the second-order
+        # schemes with explicit leap-frog and Crank-Nicolson (backward Euler's first-order
+        # time error alone is 1.5e-4 at dt = 4e-5)
+        problems.append(("2D", "lattice", 160, lambda: scene_2d("lattice", 160), error_2d,
+                         (1e-3,), {"schemes": ("eq. (52)", "consistent"),
+                                   "integrators": ("explicit", "crank-nicolson")}))
+    for prob, kind, n, make, err, dts, only in problems:
         for sname, scheme in SCHEMES.items():
             if prob == "1D" and scheme == "consistent":
                 continue  # identical to eq. (52) on a 1D lattice (docs/validation.md)
+            if only and sname not in only["schemes"]:
+                continue
             for integ in integrators:
+                if only and integ not in only["integrators"]:
+                    continue
                 for dt in ([None] if integ == "explicit" else dts):
                     try:
                         r = run_one(make, err, integ, scheme, dt)
@@ -191,7 +207,8 @@ def write(rows, a):
                          f"{r['dt']} | {r['error']:.2e} | {r['wall']:.2f} | {r['steps']} | "
                          f"{r['nonlinear']} | {r['balance']:.1e} |")
         lines += ["", "</details>", ""]
-        marker = {"explicit": "o", "picard": "s", "modified-picard": "^", "newton": "D"}
+        marker = {"explicit": "o", "picard": "s", "modified-picard": "^", "newton": "D",
+                  "crank-nicolson": "*"}
         color = {"eq. (39)/(37)": "tab:red", "eq. (52)": "tab:blue", "consistent": "tab:green"}
         for r in sub:
             face = "none" if r["set"] == "voronoi" else color[r["scheme"]]

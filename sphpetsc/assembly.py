@@ -102,7 +102,7 @@ class _Pattern:
 
 
 class SPHOperators:
-    """Constant operator Mats on a :class:`DistributedParticles` set.
+    r"""Constant operator Mats on a :class:`DistributedParticles` set.
 
     Parameters
     ----------

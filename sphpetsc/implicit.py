@@ -29,6 +29,11 @@ residual as a free particle is positive: it would rise above the limit). The ste
 re-solved until the set no longer changes (at most ``-seepage_active_set_its``, 10; a set
 that has not settled by then rejects the step, which is retried with a smaller dt).
 
+Time discretisation: backward Euler, or the theta method with ``-seepage_theta`` (0.5:
+Crank-Nicolson, second order in time; 1: backward Euler, the default). The bookings of the water
+balance mix the end- and start-of-step rates with the same weights, so the balance stays
+exact.
+
 Time step: adaptive — grows by ``-seepage_dt_grow`` (1.5) when SNES converges in fewer than
 ``-seepage_easy_its`` (4) iterations, is cut by ``-seepage_dt_cut`` (0.5) and the step retried
 when SNES or KSP diverges (at most ``-seepage_max_retries`` times, then a SolverError), never
@@ -73,7 +78,8 @@ class ImplicitSolver:
     """Backward-Euler time stepping with SNES (see the module docstring for options)."""
 
     def __init__(self, scene: Scene | SeepageProblem, *, comm=None, method: str = "newton",
-                 dt0: float | None = None, dt_max: float | None = None, **kw):
+                 dt0: float | None = None, dt_max: float | None = None, theta: float = 1.0,
+                 **kw):
         self.pb = pb = scene if isinstance(scene, SeepageProblem) else SeepageProblem(
             scene, comm=comm, **kw)
         opts = PETSc.Options("seepage_")
@@ -94,6 +100,10 @@ class ImplicitSolver:
         self.easy = opts.getInt("easy_its", 6)
         self.max_retries = opts.getInt("max_retries", 12)
         self.dh_max = opts.getReal("dh_max", np.inf)
+        self.theta = opts.getReal("theta", theta)
+        if not 0.5 <= self.theta <= 1.0:
+            raise InputError(f"-seepage_theta must be in [0.5, 1] (0.5 Crank-Nicolson, 1 "
+                             f"backward Euler), got {self.theta}")
         if not self.dh_max > 0:
             raise InputError(f"-seepage_dh_max must be > 0, got {self.dh_max}")
         self.active_its = opts.getInt("active_set_its", 10)
@@ -109,7 +119,7 @@ class ImplicitSolver:
             "-seepage_dt0": self.dt0, "-seepage_dt_max": self.dt_max,
             "-seepage_dt_grow": self.grow, "-seepage_dt_cut": self.cut,
             "-seepage_easy_its": self.easy, "-seepage_max_retries": self.max_retries,
-            "-seepage_dh_max": self.dh_max,
+            "-seepage_dh_max": self.dh_max, "-seepage_theta": self.theta,
             "-seepage_active_set_its": self.active_its, **self.pb.option_values()})
 
     # ---- set-up ------------------------------------------------------------------------------
@@ -155,18 +165,27 @@ class ImplicitSolver:
 
     # ---- residual ----------------------------------------------------------------------------
     def _free_residual(self, h: np.ndarray) -> np.ndarray:
-        """Residual of every owned particle as a free particle (before BC rows)."""
+        """Residual of every owned particle as a free particle (before BC rows).
+
+        The theta method divided by theta: (storage change)/(theta dt) - (div + src)(t_new)
+        - (1 - theta)/theta (div + src)(t_old); theta = 1 is backward Euler.
+        """
         pb = self.pb
         st = pb.state(h.copy())
         div = pb.divergence(st, self._work[0]).getArray(readonly=True).copy()
         src = pb.sources(self.t_new)
+        dte = self.theta * self.dt
         if self.form == "mixed":
-            acc = (st.water - self.theta_old) / self.dt
+            acc = (st.water - self.theta_old) / dte
         else:
-            acc = st.C * (h - self.h_old) / self.dt
+            acc = st.C * (h - self.h_old) / dte
         self._last_div = div
+        self._last_src = src
         self._last_state = st
-        return acc - div - src
+        r = acc - div - src
+        if self.theta < 1.0:
+            r -= (1.0 - self.theta) / self.theta * self._old_rate
+        return r
 
     def _residual(self, snes, x: PETSc.Vec, f: PETSc.Vec):
         with _EV_RES:
@@ -191,7 +210,7 @@ class ImplicitSolver:
         pb = self.pb
         if pb.retention is None:
             # k and C~ do not depend on h: the matrix changes only with dt and the active set
-            key = (self.dt, self.comm.allreduce(int(np.flatnonzero(self.active).sum())),
+            key = (self.dt * self.theta, self.comm.allreduce(int(np.flatnonzero(self.active).sum())),
                    self.comm.allreduce(int(self.active.sum())))
             if key == getattr(self, "_jac_key", None):
                 return True
@@ -237,9 +256,10 @@ class ImplicitSolver:
                     tmp.getArray()[:] = b[m]
                     self._Gtmp.diagonalScale(tmp, None)
                     P.axpy(1.0, self._Gtmp, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
-            acc = st.C / self.dt
+            dte = self.theta * self.dt
+            acc = st.C / dte
             if self.form == "h" and self.jacobian == "newton":
-                acc = acc + (st.dC if st.dC is not None else 0.0) * (h - self.h_old) / self.dt
+                acc = acc + (st.dC if st.dC is not None else 0.0) * (h - self.h_old) / dte
             diag.getArray()[:] += acc
             P.setDiagonal(diag, addv=PETSc.InsertMode.ADD_VALUES)
             P.assemble()
@@ -302,6 +322,18 @@ class ImplicitSolver:
         bad = len(hist) == 0 or hist[-1] > SNORM_MIN_DECREASE * self._f0_step
         return bad
 
+    def _rates_now(self, h) -> dict:
+        """Booked rates at the state of the last residual evaluation (collective)."""
+        pb, comm = self.pb, self.comm
+        V = self.p.volume
+        # water entering through prescribed-head particles = what their free residual says
+        # they would have to lose: -sum V (div)  (their storage is not counted)
+        exchange = pb.fixed_exchange_rate(self._last_state)
+        moving = ~pb.fixed
+        scheme = comm.allreduce(float((V[moving] * self._last_div[moving]).sum())) - exchange
+        return {"exchange": exchange, "flux": pb.boundary_inflow_rate(self.t_new),
+                "scheme": scheme}
+
     # ---- one step with the active set ---------------------------------------------------------
     def _solve_step(self, h0: np.ndarray) -> tuple[bool, int, int, str]:
         """Solve the step from h0 (initial guess); returns (ok, snes its, ksp its, reason)."""
@@ -356,6 +388,18 @@ class ImplicitSolver:
         pb.fixed_values(0.0, h)
         rec = RunRecorder(pb, outdir, h)
         rec.scheme_source = 0.0
+        # rates at the start of the step (theta method): div + src per particle, and the
+        # booked exchange / flux / scheme-source rates
+        self._old_rate = np.zeros(self.p.n_local)
+        old = {"exchange": 0.0, "flux": 0.0, "scheme": 0.0}
+        if self.theta < 1.0:
+            self.h_old, self.theta_old, self.dt, self.t_new = h.copy(), None, 1.0, 0.0
+            th, self.theta = self.theta, 1.0
+            self.theta_old = pb.state(h.copy()).water
+            self._free_residual(h)  # at t = 0: fills _last_div/_last_src/_last_state
+            self.theta = th
+            self._old_rate = self._last_div + self._last_src
+            old = self._rates_now(h)
         pb.apply_limits(0.0, h, rec.balance)
         rec.storage0 = pb.storage(h)
         t, dt = 0.0, self.dt0
@@ -402,22 +446,23 @@ class ImplicitSolver:
                          reason)
                 dt *= scale
             h_new = self._x.getArray(readonly=True).copy()
-            # book the boundary exchange of the step (backward Euler: end-of-step rates)
+            # book the boundary exchange of the step: end-of-step rates (backward Euler), or
+            # theta end + (1 - theta) start (theta method)
             r = self._free_residual(h_new)
             V = self.p.volume
-            fixed = pb.fixed & ~pb.mirror
-            # water entering through prescribed-head particles = what their free residual
-            # says they would have to lose: -sum V (div)  (their storage is not counted)
-            exchange = pb.fixed_exchange_rate(self._last_state)
-            rec.balance["boundary_in"] += exchange * dt
-            moving = ~pb.fixed
-            rec.scheme_source += (comm.allreduce(float((V[moving] * self._last_div[moving])
-                                                       .sum())) - exchange) * dt
-            rec.balance["flux_in"] += pb.boundary_inflow_rate(self.t_new) * dt
+            new = self._rates_now(h_new)
+            th = self.theta
+            for key, name in (("boundary_in", "exchange"), ("flux_in", "flux")):
+                rec.balance[key] += (th * new[name] + (1 - th) * old[name]) * dt
+            rec.scheme_source += (th * new["scheme"] + (1 - th) * old["scheme"]) * dt
             for idx, _upper, key in pb.limits():
                 act = idx[self.active[idx]]
-                # a held particle stores what its free equation allows; the rest (-r) leaves
-                rec.balance[key] += comm.allreduce(float((-V[act] * r[act]).sum())) * dt
+                # a held particle stores what its free equation allows; the rest leaves
+                # (r is the theta-scaled residual: times theta dt it is water)
+                rec.balance[key] += comm.allreduce(float((-V[act] * r[act]).sum())) * th * dt
+            old = new
+            if th < 1.0:
+                self._old_rate = self._last_div + self._last_src
             h = h_new
             t = self.t_new
             steps += 1
@@ -440,7 +485,8 @@ class ImplicitSolver:
                       f"wall = {wall:.1f} s", flush=True)
         wall = time.perf_counter() - wall0
         summary = {
-            "case": sc.name, "time_unit": sc.time_unit, "integrator": "beuler",
+            "case": sc.name, "time_unit": sc.time_unit,
+            "integrator": "beuler" if self.theta == 1.0 else f"theta({self.theta:g})",
             "method": self.method, "form": self.form, "jacobian": self.jacobian,
             "snes_type": self.snes.getType(), "ksp_type": self.snes.getKSP().getType(),
             "pc_type": self.snes.getKSP().getPC().getType(),

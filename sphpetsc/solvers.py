@@ -1,6 +1,6 @@
 """Choose the time integrator at run time: explicit leap-frog or implicit backward Euler.
 
-``-seepage_integrator explicit|implicit`` (or ``-ts_type beuler`` for implicit, ``-ts_type
+``-seepage_integrator explicit|implicit`` (or ``-ts_type beuler`` / ``cn`` for implicit backward Euler / Crank-Nicolson, ``-ts_type
 euler|rk|ssp`` for PETSc's explicit integrators) picks the solver; the case file only says
 which is its default. Options of each solver: :class:`sphpetsc.seepage.ExplicitSolver`,
 :class:`sphpetsc.implicit.ImplicitSolver`.
@@ -17,7 +17,7 @@ from .seepage import ExplicitSolver, Scene
 __all__ = ["make_solver", "INTEGRATORS"]
 
 INTEGRATORS = {"explicit": ExplicitSolver, "implicit": ImplicitSolver}
-_IMPLICIT_TS = ("beuler",)
+_IMPLICIT_TS = ("beuler", "cn", "theta")
 
 
 def make_solver(scene: Scene, *, integrator: str = "explicit", **kw):
@@ -30,6 +30,8 @@ def make_solver(scene: Scene, *, integrator: str = "explicit", **kw):
             "explicit" if ts_type else integrator)
         if ts_type in _IMPLICIT_TS:
             del opts["ts_type"]  # the implicit solver steps itself (python TS not needed)
+            if ts_type == "cn" and not opts.hasName("seepage_theta"):
+                kw["theta"] = 0.5
     if name not in INTEGRATORS:
         raise InputError(f"unknown integrator {name!r}; valid: {', '.join(INTEGRATORS)}")
     cls = INTEGRATORS[name]

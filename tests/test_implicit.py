@@ -116,3 +116,45 @@ def test_oversized_first_step_is_cut_and_recovered():
 def test_unknown_method_is_refused():
     with pytest.raises(InputError, match="modified-picard"):
         ImplicitSolver(example1_column(q=0.1, dx=0.1, t_end=0.1, n_out=1), method="euler")
+
+
+# ---- theta method (Crank-Nicolson) -----------------------------------------------------------
+def _diffusion_run(theta, dt, n=10):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    import accuracy_cost as ac
+
+    from sphpetsc.implicit import ImplicitSolver
+    sim = ImplicitSolver(ac.scene_2d("lattice", n), method="newton", scheme="lian2021",
+                         dt0=dt, dt_max=dt, theta=theta)
+    s = sim.run(None)
+    return sim.h_final.copy(), s
+
+
+def test_crank_nicolson_is_second_order_in_time():
+    """Time error against the same discretisation at a tiny dt: halving dt divides it by ~4
+    with theta = 0.5 and by ~2 with backward Euler (measured 3.9-4.0 and 1.9-2.0)."""
+    ref, _ = _diffusion_run(0.5, 1.25e-4)
+    for theta, lo, hi in ((0.5, 3.5, 4.5), (1.0, 1.7, 2.3)):
+        e = [np.abs(_diffusion_run(theta, dt)[0] - ref).max() for dt in (1e-2, 5e-3)]
+        assert lo < e[0] / e[1] < hi, (theta, e)
+
+
+def test_crank_nicolson_keeps_the_water_balance_with_a_switching_face():
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "cases"))
+    import hard_common as hc
+    import hard_seepage_switch as m
+    _, s = hc.run(m, "implicit", "modified-picard", m.TEST, {"seepage_theta": "0.5"})
+    assert s["integrator"] == "theta(0.5)"
+    assert s["water_balance_error"] < 1e-6
+
+
+def test_theta_out_of_range_is_an_input_error():
+    from sphpetsc.errors import InputError
+    with pytest.raises(InputError, match="theta"):
+        _diffusion_run(0.3, 1e-2)
