@@ -52,6 +52,34 @@ def errors(x, V, h, f, d2f):
     return out
 
 
+def conservation(x, V, h, scheme):
+    """(relative volume-weighted sum of the Laplacian, negative-weight fraction) of a scheme
+    on the Mats of SPHOperators (one rank)."""
+    from mpi4py import MPI
+
+    from sphpetsc.assembly import SPHOperators
+    from sphpetsc.particles import DistributedParticles
+
+    n = len(x)
+    p = DistributedParticles(MPI.COMM_SELF, x, np.broadcast_to(V, (n,)).copy(),
+                             np.broadcast_to(h, (n,)).copy())
+    o = SPHOperators(p, scheme=scheme)
+    f = p.global_vector(np.sin(5 * p.x[:, 0]) * np.cos(3 * p.x[:, 1]) + p.x[:, 0] ** 3)
+    lap = np.zeros(n)
+    out = o.new_vector()
+    wsum = None
+    for c in o.components:
+        o.second_derivative(c, f, out)
+        lap += out.getArray()
+        w = o.W[c].getValuesCSR()[2]
+        wsum = w if wsum is None else wsum + w
+    cons = abs(np.sum(p.volume * lap)) / np.sum(p.volume * np.abs(lap))
+    neg = float(np.mean(wsum < 0))
+    o.destroy()
+    p.destroy()
+    return cons, neg
+
+
 def fmt(v):
     return "—" if v is None else f"{v:.2e}"
 
@@ -96,6 +124,17 @@ def main():
             o = np.log2(e[:-1] / e[1:])
             lines.append(f"| {s} | {sname} | {', '.join(fmt(v) for v in e)} | "
                          f"{', '.join(f'{v:.2f}' for v in o)} |")
+    lines += ["", "## Conservation and sign of the pair weights (40×40)", "",
+              "Σ_i V_i (∇²f)_i over all particles for f = sin(5x)cos(3y) + x³ on the closed set "
+              "(zero for a pure pair flux), relative to Σ_i V_i |∇²f|_i, and the fraction of "
+              "pairs with a negative isotropic weight Σ_m w^mm_ij (a discrete maximum principle "
+              "needs none).", "",
+              "| scheme | set | Σ V ∇²f / Σ V abs(∇²f) | negative pair weights |", "|---|---|---|---|"]
+    for sname, make in SETS.items():
+        x, V, h = make(40)
+        for s in ops.SECOND_DERIVATIVE_SCHEMES:
+            cons, neg = conservation(x, V, h, s)
+            lines.append(f"| {s} | {sname} | {cons:.1e} | {neg:.3f} |")
     lines += ["", f"(total time {time.perf_counter() - t0:.0f} s)", ""]
     lines += [
         "## Reading the tables", "",
@@ -112,6 +151,10 @@ def main():
         "bounded but do not converge (order ≈ 0); the quadratic-consistent variant "
         "(`scheme=\"consistent\"`) is exact for quadratics on any set and converges at first "
         "order on disordered sets, second order on the lattice.",
+        "- `scheme=\"conservative\"` (sphpetsc.conservative) is exact for quadratics like "
+        "`consistent` and, unlike it and eq. (52), a pure pair flux: its volume-weighted sum "
+        "vanishes to round-off (table above). The price is a share of negative pair weights, "
+        "so it is not monotone; eq. (39) is conservative and monotone but inconsistent.",
         "",
     ]
     out = ROOT / "docs" / "operators.md"
