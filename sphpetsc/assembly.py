@@ -3,7 +3,7 @@
 :class:`SPHOperators` builds, for the particles a rank owns (rows) and their halo (columns),
 
 * ``G[m]``      — the normalised gradient of eq. (36), with its diagonal (rows sum to 0);
-* ``W[mn]``     — zero-diagonal pair weights :math:`V_j \\mathcal{D}^{mn} \\tilde F_{ij}` of the
+* ``W[mn]``     — pair weights (stored diagonal, all zero) :math:`V_j \\mathcal{D}^{mn} \\tilde F_{ij}` of the
   chosen second-derivative scheme, one Mat per component on one nonzero pattern;
 * ``rowsum[mn]`` — :math:`\\sum_j w^{mn}_{ij}` (the Vec ``W 1``);
 * ``corr[mn]``  — the correction moments :math:`c_i^{mn\\,m'} = \\sum_j V_j r^{m'}_{ji}
@@ -263,7 +263,13 @@ class SPHOperators:
             self.rowsum = {}
             self.corr = {}
             for c, ow in zip(self.components, sws):
-                self.W[c] = _aij(self.comm, pat.indptr, pat.cols, ow.w, n, N)
+                # the pattern of G (an explicit zero diagonal): W, G and the implicit
+                # solver's Jacobian share one nonzero pattern, so MatAXPY between them is
+                # SAME_NONZERO_PATTERN (a straight add of value arrays, not a merge)
+                wd = np.zeros(len(pat.cols_d))
+                wd[pat.offd] = ow.w
+                self.W[c] = _aij(self.comm, pat.indptr_d, pat.cols_d, wd, n, N)
+                del wd
                 self.rowsum[c] = particles.global_vector(
                     np.bincount(pat.row, weights=ow.w, minlength=n))
                 self.corr[c] = (

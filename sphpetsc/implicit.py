@@ -71,7 +71,10 @@ _EV_RES = PETSc.Log.Event("implicit_residual")
 _EV_JAC = PETSc.Log.Event("implicit_jacobian")
 _EV_STEP = PETSc.Log.Event("implicit_step")
 
-_SUBSET = PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN
+#: W, G and the Jacobian share one nonzero pattern (W stores a zero diagonal, see
+#: sphpetsc.assembly): MatAXPY adds value arrays. Measured, 22,500 particles, Newton: MatAXPY
+#: 3.78 s of a 9.7 s run with SUBSET_NONZERO_PATTERN
+_SAME = PETSc.Mat.Structure.SAME_NONZERO_PATTERN
 
 
 class ImplicitSolver:
@@ -237,10 +240,10 @@ class ImplicitSolver:
                 # -0.5 [diag(k) W + W diag(k)] ; diagonal +0.5 (k W1 + W k)
                 W.copy(Wt, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
                 Wt.diagonalScale(kvec, None)
-                P.axpy(-0.5 * fac, Wt, structure=_SUBSET)
+                P.axpy(-0.5 * fac, Wt, structure=_SAME)
                 W.copy(Wt, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
                 Wt.diagonalScale(None, kvec)
-                P.axpy(-0.5 * fac, Wt, structure=_SUBSET)
+                P.axpy(-0.5 * fac, Wt, structure=_SAME)
                 W.mult(kvec, tmp)
                 d = 0.5 * fac * (kc * pb.ops.rowsum[c].getArray(readonly=True)
                                  + tmp.getArray(readonly=True))
@@ -298,12 +301,12 @@ class ImplicitSolver:
         kvec.getArray()[:] = H * dk
         W.copy(Wt, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
         Wt.diagonalScale(None, kvec)
-        P.axpy(-0.5 * fac, Wt, structure=_SUBSET)
+        P.axpy(-0.5 * fac, Wt, structure=_SAME)
         kvec.getArray()[:] = dk
         tmp.getArray()[:] = H
         W.copy(Wt, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
         Wt.diagonalScale(tmp, kvec)
-        P.axpy(0.5 * fac, Wt, structure=_SUBSET)
+        P.axpy(0.5 * fac, Wt, structure=_SAME)
 
     def _false_snorm(self, reason) -> bool:
         """SNES reports CONVERGED_SNORM_RELATIVE when a failed line search leaves a tiny step.
