@@ -13,7 +13,8 @@ Two problems with exact solutions, every configuration measured in this one run:
 Integrators: explicit leap-frog (eq. 62, CFL dt of eq. 66), implicit backward-Euler Picard
 (h form), modified Picard (mixed form) and Newton, and Crank-Nicolson (Newton,
 ``-seepage_theta 0.5``), each at four time steps; plus one finer 2D lattice (n = 160) with
-the second-order schemes, explicit and Crank-Nicolson only; schemes eq. (39) (≡ eq. 37 for
+the second-order schemes, explicit and Crank-Nicolson only, and 1D columns with n = 160 and
+320 per m (eq. 52, Newton and Crank-Nicolson); schemes eq. (39) (≡ eq. 37 for
 isotropic problems: the trace of eq. 39 is eq. 37), eq. (52) `lian2021`, and `consistent`.
 Cost = set-up + solve wall time on one rank. Writes docs/accuracy-cost.md and
 docs/img/accuracy_cost.png with the Pareto front (no configuration both cheaper and more
@@ -140,6 +141,13 @@ def main():
             problems.append(("2D", kind, n, lambda k=kind, n=n: scene_2d(k, n), error_2d, dts2d,
                              None))
     if not a.quick:
+        # finer 1D columns where the first-order top-flux treatment limits the error (about
+        # 1.2e-3 at n = 80): implicit Newton, backward Euler and Crank-Nicolson only (the
+        # explicit step of eq. 66 scales with dx^2)
+        for n in (160, 320):
+            problems.append(("1D", "lattice", n, lambda n=n: scene_1d(n), error_1d,
+                             (2e-3, 4e-4), {"schemes": ("eq. (52)",),
+                                            "integrators": ("newton", "crank-nicolson")}))
         # one finer 2D lattice, only where the 0.01 % target can be met: the second-order
         # schemes with explicit leap-frog and Crank-Nicolson (backward Euler's first-order
         # time error alone is 1.5e-4 at dt = 4e-5)
