@@ -34,7 +34,8 @@ import numpy as np
 from sphpetsc.generators import ParticleSet, generate
 from sphpetsc.geometry import Domain
 from sphpetsc.materials import Material, skeleton_bulk_modulus, storage_coefficient
-from sphpetsc.seepage import ExplicitSolver, PrescribedHead, Scene, SeepageFace
+from sphpetsc.seepage import PrescribedHead, Scene, SeepageFace
+from sphpetsc.solvers import make_solver
 from sphpetsc.soils import from_name
 
 # ---- Parameters (Section 5.2, Table 1 Examples 2/3) -----------------------------------------
@@ -133,4 +134,6 @@ def setup(particles: str = "lattice", dx: float = 0.06, h2: float = 0.48, t_end:
     scene = muskat_scene(particles=particles, dx=dx, h2=h2, t_end=t_end, out_every=out_every,
                          seed=seed)
     # ---- Output: every out_every day, h, H, Sr, k, q (sphpetsc.io) ----------------------------
-    return ExplicitSolver(scene, scheme=scheme)
+    # explicit leap-frog by default; -seepage_integrator implicit (or -ts_type beuler / cn)
+    # picks the implicit solver, -seepage_method its nonlinear method
+    return make_solver(scene, integrator="explicit", scheme=scheme)
