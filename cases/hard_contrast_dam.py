@@ -55,7 +55,7 @@ FORCED_DT0 = 20.0
 #: at t = 0), so the forced failure is the head-change acceptance test (-seepage_dh_max): the
 #: oversized first step changes h by more than that and is cut until it does not
 FORCED_MAX_IT = 50
-FORCED_OPTIONS = {"seepage_dh_max": "1.5"}
+FORCED_OPTIONS = {"seepage_dh_max": "1.6"}  # FULL: dh 1.53 m at dt 5e-3 s
 
 
 @lru_cache(maxsize=4)

@@ -38,6 +38,11 @@ TEST = dict(n=300, t_end=0.1, n_out=1, dt_max=2e-3)
 FULL = dict(n=1000, t_end=0.2, n_out=2, dt_max=1e-3)
 INTEGRATORS = ALL
 TEST_INTEGRATORS = [ALL[0], ALL[3]]  # Picard 26 s, modified Picard 8 s: bench only
+#: bench-only rows with other operators (integrator, method, PETSc options, label): eq. (39)
+#: is monotone and conservative but not consistent; "conservative" is consistent and
+#: conservative but not monotone (sphpetsc.conservative)
+EXTRA = [("implicit", "newton", {"seepage_scheme": "espanol-revenga"}, "newton, eq. 39"),
+         ("implicit", "newton", {"seepage_scheme": "conservative"}, "newton, conservative")]
 FORCED_DT0 = 0.1
 FORCED_MAX_IT = 5
 

@@ -26,8 +26,10 @@ Switching boundaries (seepage face, ponding, spring) use an active set within th
 particle whose head exceeds its limit becomes a prescribed-head particle at the limit; an
 active particle is released when water would flow *into* the domain through it (its
 residual as a free particle is positive: it would rise above the limit). The step is
-re-solved until the set no longer changes (at most ``-seepage_active_set_its``, 10; a set
-that has not settled by then rejects the step, which is retried with a smaller dt).
+re-solved until the set no longer changes (at most ``-seepage_active_set_its``, 10). If the
+set has not settled by then, or a re-solve after a change makes no progress (SNES stops on the
+step norm after 0 iterations: a failed line search), the last solved sweep and its set are
+kept, so the water balance books exactly what was solved.
 
 Time discretisation: backward Euler, or the theta method with ``-seepage_theta`` (0.5:
 Crank-Nicolson, second order in time; 1: backward Euler, the default). The bookings of the water
@@ -61,8 +63,6 @@ __all__ = ["ImplicitSolver", "METHODS"]
 
 log = logging.getLogger(__name__)
 
-#: a CONVERGED_SNORM_RELATIVE solve is accepted only if |F| fell at least by this factor
-SNORM_MIN_DECREASE = 1e-3  # true snorm stops of modified Picard: |F| ratio 1e-6 (measured)
 
 METHODS = {"picard": ("h", "picard"), "modified-picard": ("mixed", "picard"),
            "newton": ("mixed", "newton")}
@@ -308,22 +308,25 @@ class ImplicitSolver:
         Wt.diagonalScale(tmp, kvec)
         P.axpy(0.5 * fac, Wt, structure=_SAME)
 
-    def _false_snorm(self, reason) -> bool:
+    def _false_snorm(self, reason, sweep: int) -> bool:
         """SNES reports CONVERGED_SNORM_RELATIVE when a failed line search leaves a tiny step.
 
         Measured on hard_seepage_switch: after an active-set release the re-solve's line
         search found no decrease (|F| 8.6e-2 before and after) and SNES returned "converged"
         after 0 iterations; accepting that step leaked 3.4e-5 m3 (balance error 6.8e-4).
-        A snorm convergence counts only if |F| is below ``SNORM_MIN_DECREASE`` times the
-        initial |F| of the step's first sweep (an already converged re-solve passes).
+        So a re-solve after an active-set change (sweep > 0) that stops on snorm after 0
+        iterations with |F| more than 1e3 times the previous sweep's final |F| made no
+        progress; :meth:`_solve_step` then keeps the previous sweep. (Rejecting the step
+        instead cascaded: the Muskat dam went from 32 to 796 rejections and stalled near
+        t = 4.2 day; requiring |F| to fall 1e-3 below the solve's first |F| stalled the
+        random-particle case at dt = 1e-6.)
         """
         hist = self.snes.getConvergenceHistory()[0]
-        if self._f0_step is None and len(hist):
-            self._f0_step = float(hist[0])
-        if reason != PETSc.SNES.ConvergedReason.CONVERGED_SNORM_RELATIVE:
+        f_final = float(hist[-1]) if len(hist) else np.inf
+        prev, self._f_prev_sweep = self._f_prev_sweep, f_final
+        if reason != PETSc.SNES.ConvergedReason.CONVERGED_SNORM_RELATIVE or sweep == 0:
             return False
-        bad = len(hist) == 0 or hist[-1] > SNORM_MIN_DECREASE * self._f0_step
-        return bad
+        return self.snes.getIterationNumber() == 0 and f_final > 1e3 * prev
 
     def _rates_now(self, h) -> dict:
         """Booked rates at the state of the last residual evaluation (collective)."""
@@ -348,7 +351,8 @@ class ImplicitSolver:
         # warm start: the active set of the last accepted step (reset after a failure)
         if self._reset_active:
             self.active[:] = False
-        self._f0_step = None
+        self._f_prev_sweep = np.inf
+        saved = None  # (x, active, active_value) of the last solved sweep, before its set change
         for sweep in range(self.active_its):
             self.snes.solve(None, x)
             reason = self.snes.getConvergedReason()
@@ -356,13 +360,19 @@ class ImplicitSolver:
             total_lin += self.snes.getLinearSolveIterations()
             if reason <= 0:
                 return False, total_its, total_lin, str(reason)
-            if self._false_snorm(reason):
-                return False, total_its, total_lin, "snorm-without-decrease"
+            no_progress = self._false_snorm(reason, sweep)
+            if saved is not None and no_progress:
+                # the re-solve after a set change made no progress (a failed line search at
+                # the retention curve's kink, h = 0): keep the previous sweep, whose solution
+                # belongs to its set, so the balance books what was solved
+                self._restore(saved)
+                return True, total_its, total_lin, "active-set-reverted"
             h = x.getArray(readonly=True)
             if not np.isfinite(h).all():
                 return False, total_its, total_lin, "non-finite"
             changed = 0
             r_free = self._free_residual(h)
+            saved = (h.copy(), self.active.copy(), self.active_value.copy())
             for idx, upper, _key in limits:
                 lim = upper(self.t_new)
                 over = (~self.active[idx]) & (h[idx] > lim + 1e-12)
@@ -376,10 +386,17 @@ class ImplicitSolver:
                 changed += int(over.sum() + release.sum())
             if not self.comm.allreduce(changed):
                 return True, total_its, total_lin, str(reason)
-        # the last sweep changed the set after its solve: that solution does not belong to the
-        # set the balance would book (measured: 3.5e-4 balance error on the switching face
-        # when such steps were accepted); reject the step, a smaller dt settles it
-        return False, total_its, total_lin, "active-set-not-settled"
+        # the last sweep changed the set after its solve: that solution belongs to the set
+        # before the change; keep that set, so the balance books what was solved
+        self._restore(saved)
+        return True, total_its, total_lin, "active-set-not-settled"
+
+    def _restore(self, saved):
+        x_prev, active, value = saved
+        self._x.getArray()[:] = x_prev
+        self.active[:] = active
+        self.active_value[:] = value
+        self._free_residual(x_prev)  # _last_state/_last_div of the kept solution
 
     # ---- run ----------------------------------------------------------------------------------
     def run(self, outdir=None, *, t_end: float | None = None) -> dict:
