@@ -211,6 +211,19 @@ def write(rows, a):
             f"{fmt(r.get('linear'))} | {fmt(r['balance'])} | {fmt(r.get('balance_discrete'))} | "
             f"{fmt(r['bound_violation'])} | "
             f"{fmt(r.get('error'))} | {fmt(r['wall'], '.1f')} | {'; '.join(notes)} |")
+    lines += ["", "Reading the table:", "",
+              "- *balance err* of modified Picard and Newton on the contrast dam is the spatial "
+              "scheme's: eq. (57) `lian2021` is not conservative on multi-resolution particles "
+              "(its *discrete bal.* shows the time integration conserves the discrete system); "
+              "the rows with eq. (39) and `conservative` on the same particles meet 1e-6.",
+              "- Picard (h form) is not mass-conservative in time (Celia et al. 1990): its "
+              "balance error and the front lag it causes are what the mixed form removes.",
+              "- Unrelaxed random particles: eq. (52)'s correction term is not monotone there, "
+              "so heads leave their comparison-principle bounds; eq. (39) keeps them (a "
+              "positive two-point flux) at the cost of consistency.",
+              "- Forced failure: an oversized first dt with a small -snes_max_it, or, where the "
+              "Newton iteration count does not fall with dt, the head-change acceptance test "
+              "-seepage_dh_max (the case's FORCED_OPTIONS)."]
     lines += ["", "References (error column):", ""]
     lines += [f"- {name}: {what}" for name, what in refs.items()]
     lines.append("")
