@@ -163,6 +163,9 @@ def main():
     with ThreadPoolExecutor(a.jobs) as ex:
         rows = list(ex.map(lambda j: (j[0], run_child(j[0], j[1], j[2], a.variant, a.timeout)),
                            jobs))
+    for name, r in rows:  # a failed EXTRA run carries its job name: give it its label
+        if str(r.get("integrator", "")).startswith("extra"):
+            r["integrator"] = load(name).EXTRA[int(r["integrator"][5:])][3]
     write(rows, a)
 
 
@@ -218,9 +221,9 @@ def write(rows, a):
               "the rows with eq. (39) and `conservative` on the same particles meet 1e-6.",
               "- Picard (h form) is not mass-conservative in time (Celia et al. 1990): its "
               "balance error and the front lag it causes are what the mixed form removes.",
-              "- Unrelaxed random particles: eq. (52)'s correction term is not monotone there, "
-              "so heads leave their comparison-principle bounds; eq. (39) keeps them (a "
-              "positive two-point flux) at the cost of consistency.",
+              "- Unrelaxed random particles: with h = 1.3 sqrt(V_max) every pair lies in the "
+              "eq. (39) surface band, so `lian2021` and eq. (39) give the same heads, and both "
+              "leave the comparison-principle bounds: an open finding, not explained yet.",
               "- Forced failure: an oversized first dt with a small -snes_max_it, or, where the "
               "Newton iteration count does not fall with dt, the head-change acceptance test "
               "-seepage_dh_max (the case's FORCED_OPTIONS)."]
