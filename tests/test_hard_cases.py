@@ -122,9 +122,9 @@ XFAIL = {
         "0.5; the first step overshoots: front 0.59 m vs 0.32 m, balance error 7.7e-2",
     ("contrast_dam", "modified-picard", "balance"):
         "scheme lian2021 (eq. 57 with its first-derivative correction) is not conservative "
-        "across the 1e9 k jump on multi-resolution Voronoi particles: balance error 5.3e-4 "
+        "across the 1e9 k jump on multi-resolution Voronoi particles: balance error 1.7e-3 "
         "(espanol-revenga: 8.9e-11, test_contrast_dam_balance_with_conservative_scheme)",
-    ("contrast_dam", "newton", "balance"): "as modified Picard: measured 5.3e-4",
+    ("contrast_dam", "newton", "balance"): "as modified Picard: measured 1.7e-3",
     ("random_particles", "explicit", "reference"):
         "unrelaxed random particles lose accuracy (not stability): infiltrated volume 45 % "
         "below the 1D column (measured 0.445; lattice 0.095, relaxed Voronoi 0.25, same n)",
@@ -199,7 +199,7 @@ def test_recovers_from_forced_failure(name):
     assert f["finite"]
     # the forced run (modified Picard) keeps the balance of the unforced one: < 1e-5
     # (measured <= 1.2e-6, evaporation), or within 2x where the scheme itself is not
-    # conservative (contrast_dam, lian2021: 5.3e-4 forced and unforced)
+    # conservative (contrast_dam, lian2021: 1.7e-3 unforced, TEST)
     rows = results(name)["rows"]
     unforced = rows["modified-picard"]["balance"] if "modified-picard" in rows else 0.0
     assert s["water_balance_error"] < max(1e-5, 2 * unforced)
