@@ -223,7 +223,11 @@ def write(rows, a):
               "balance error and the front lag it causes are what the mixed form removes.",
               "- Unrelaxed random particles: with h = 1.3 sqrt(V_max) every pair lies in the "
               "eq. (39) surface band, so `lian2021` and eq. (39) give the same heads, and both "
-              "leave the comparison-principle bounds: an open finding, not explained yet.",
+              "leave the comparison-principle bounds. The violation sits next to the bottom "
+              "(z < 0.03 m, h up to +0.03 m above h = 0), where the prescribed heads are one "
+              "tagged row of real particles with no layers beyond: the rows above it have "
+              "truncated supports (eq. 72), which is not exact for the linear steady H there. "
+              "Not yet fixed (boundary layers under the bottom row would be the test).",
               "- Forced failure: an oversized first dt with a small -snes_max_it, or, where the "
               "Newton iteration count does not fall with dt, the head-change acceptance test "
               "-seepage_dh_max (the case's FORCED_OPTIONS)."]
