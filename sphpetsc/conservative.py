@@ -59,6 +59,7 @@ from __future__ import annotations
 import logging
 
 import numpy as np
+from mpi4py import MPI
 from petsc4py import PETSc
 
 from . import operators as ops
@@ -97,7 +98,7 @@ def _ghosts(particles, a: np.ndarray) -> np.ndarray:
 
 def conservative_weights(particles, geom: ops.PairGeometry, kernel, lian, L: np.ndarray,
                          gw: np.ndarray, components, *, symmetric_pairs=None,
-                         constrained: np.ndarray, report=None, rtol: float = 1e-14):
+                         constrained: np.ndarray, report=None):
     """Conservative, quadratically consistent weights for ``components`` (collective).
 
     Parameters
@@ -119,11 +120,10 @@ def conservative_weights(particles, geom: ops.PairGeometry, kernel, lian, L: np.
     """
     with _EV_CONS:
         return _build(particles, geom, kernel, lian, L, gw, components, symmetric_pairs,
-                      np.asarray(constrained, bool), report, rtol)
+                      np.asarray(constrained, bool), report)
 
 
-def _build(p, geom, kernel, lian, L, gw, components, symmetric_pairs, constrained, report,
-           rtol):
+def _build(p, geom, kernel, lian, L, gw, components, symmetric_pairs, constrained, report):
     comm = p.comm
     d = geom.dim
     n = geom.n_rows
@@ -155,7 +155,7 @@ def _build(p, geom, kernel, lian, L, gw, components, symmetric_pairs, constraine
     omega = kernel.value(geom.r, geom.hij)
     P_i = moment_basis(geom.rji, h_all[row]) * ci[:, None]   # row i's entries of pair ij
     P_j = moment_basis(-geom.rji, h_all[col]) * cj[:, None]  # row j's entries of pair ij
-    out, res, its = _solve(p, geom, K, components, a0, omega, P_i, P_j, constrained, rtol)
+    out, res, its = _solve(p, geom, K, components, a0, omega, P_i, P_j, constrained)
     diag = [k for k, c in enumerate(components) if c[0] == c[1]]
     lap = sum(out[k].w for k in diag) if diag else np.zeros(len(row))
     info = {"constrained": comm.allreduce(int(constrained.sum())), "unknowns": p.n_global * K,
@@ -170,7 +170,7 @@ def _build(p, geom, kernel, lian, L, gw, components, symmetric_pairs, constraine
     return out
 
 
-def _solve(p, geom, K, components, a0, omega, P_i, P_j, constrained, rtol):
+def _solve(p, geom, K, components, a0, omega, P_i, P_j, constrained):
     """Assemble M = B Omega B^T, solve M lambda = b - B a0 per component, return the weights."""
     comm = p.comm
     d = geom.dim
@@ -282,10 +282,6 @@ def _solve(p, geom, K, components, a0, omega, P_i, P_j, constrained, rtol):
     M.destroy()
     lam.destroy()
     rhs.destroy()
-    max_res = comm.allreduce(max_res, op=_max_op())
+    max_res = comm.allreduce(max_res, op=MPI.MAX)
     return out, max_res, its
 
-
-def _max_op():
-    from mpi4py import MPI
-    return MPI.MAX
