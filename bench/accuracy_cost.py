@@ -42,13 +42,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from sphpetsc.analytic import example1_pressure_head  # noqa: E402
-from sphpetsc.examples import example1_column  # noqa: E402
-from sphpetsc.generators import add_boundary_layers, generate  # noqa: E402
-from sphpetsc.geometry import Domain  # noqa: E402
-from sphpetsc.implicit import ImplicitSolver  # noqa: E402
-from sphpetsc.materials import Material  # noqa: E402
-from sphpetsc.seepage import ExplicitSolver, PrescribedHead, Scene  # noqa: E402
+from sphpetsc.analysis.analytic import example1_pressure_head  # noqa: E402
+from sphpetsc.scene.examples import example1_column  # noqa: E402
+from sphpetsc.sph.generators import add_boundary_layers, generate  # noqa: E402
+from sphpetsc.scene.geometry import Domain  # noqa: E402
+from sphpetsc.time import ImplicitSolver  # noqa: E402
+from sphpetsc.scene.materials import Material  # noqa: E402
+from sphpetsc.time import ExplicitSolver
+from sphpetsc.scene import PrescribedHead, Scene  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMES = {"eq. (39)/(37)": "espanol-revenga", "eq. (52)": "lian2021",

@@ -3,7 +3,7 @@
 For a jittered square lattice of N particles in 2D (N = 10⁵, 3·10⁵, 10⁶ by default) on 1 and
 2 MPI ranks, measures
 
-* set-up: partition (the :class:`~sphpetsc.particles.DistributedParticles` constructor: RCB +
+* set-up: partition (the :class:`~sphpetsc.sph.particles.DistributedParticles` constructor: RCB +
   DMSwarm migrate + halo), neighbour search, weight computation and Mat assembly (from
   ``SPHOperators.timings``), each the MAX over ranks;
 * apply: the median over ``--reps`` repetitions of (a) one ``W[(0,0)].mult``, (b) one
@@ -98,8 +98,8 @@ def run_worker(n_target: int, reps: int, seed: int) -> dict:
     MPI = _mpi()
     from petsc4py import PETSc
 
-    from sphpetsc.assembly import SPHOperators
-    from sphpetsc.particles import DistributedParticles, lattice_slice
+    from sphpetsc.sph.assembly import SPHOperators
+    from sphpetsc.sph.particles import DistributedParticles, lattice_slice
 
     comm = MPI.COMM_WORLD
     size = comm.size
@@ -107,7 +107,7 @@ def run_worker(n_target: int, reps: int, seed: int) -> dict:
     rss = {}
 
     t0 = time.perf_counter()
-    # each rank generates only its own block of a jittered lattice (sphpetsc.particles)
+    # each rank generates only its own block of a jittered lattice (sphpetsc.sph.particles)
     nx = max(int(round(np.sqrt(n_target))), 2)
     dx = 1.0 / nx
     pts, _, gid = lattice_slice(comm, [0.0, 0.0], [1.0, 1.0], dx, jitter=0.2, seed=seed)
@@ -472,7 +472,7 @@ Jittered square lattice on the unit square: `nx = round(sqrt(N))`, `dx = 1/nx`, 
 particle moved by up to ±0.2·dx per axis (a counter-based hash of its global id, so the set
 does not depend on the number of ranks), V = dx², h = 1.3·dx, cubic spline kernel (support
 2h), scheme `lian2021` (eq. 52). Each rank generates only its own block of global ids
-(`sphpetsc.particles.lattice_slice`);
+(`sphpetsc.sph.particles.lattice_slice`);
 `DistributedParticles(partition="rcb")` then re-partitions them.
 
 ## Set-up

@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 from particlesets import interior, jittered, lattice, lloyd_square  # noqa: E402
 
-from sphpetsc import operators as ops  # noqa: E402
+from sphpetsc.sph import operators as ops  # noqa: E402
 
 FIELDS = {
     "x²+y²": (lambda x: x[:, 0] ** 2 + x[:, 1] ** 2,
@@ -57,8 +57,8 @@ def conservation(x, V, h, scheme):
     on the Mats of SPHOperators (one rank)."""
     from mpi4py import MPI
 
-    from sphpetsc.assembly import SPHOperators
-    from sphpetsc.particles import DistributedParticles
+    from sphpetsc.sph.assembly import SPHOperators
+    from sphpetsc.sph.particles import DistributedParticles
 
     n = len(x)
     p = DistributedParticles(MPI.COMM_SELF, x, np.broadcast_to(V, (n,)).copy(),
@@ -151,7 +151,7 @@ def main():
         "bounded but do not converge (order ≈ 0); the quadratic-consistent variant "
         "(`scheme=\"consistent\"`) is exact for quadratics on any set and converges at first "
         "order on disordered sets, second order on the lattice.",
-        "- `scheme=\"conservative\"` (sphpetsc.conservative) is exact for quadratics like "
+        "- `scheme=\"conservative\"` (sphpetsc.sph.conservative) is exact for quadratics like "
         "`consistent` and, unlike it and eq. (52), a pure pair flux: its volume-weighted sum "
         "vanishes to round-off (table above). The price is a share of negative pair weights, "
         "so it is not monotone; eq. (39) is conservative and monotone but inconsistent.",

@@ -12,7 +12,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from sphpetsc import analytic, soils  # noqa: E402
+from sphpetsc.analysis import analytic
+from sphpetsc.scene import soils  # noqa: E402
 
 TABLE1 = {
     "Ex. 2-3": dict(S_sat=1.0, S_res=0.0625, g_a=3.383, g_n=1.3774, g_l=1.25),

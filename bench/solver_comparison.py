@@ -42,10 +42,10 @@ petsc4py.init(sys.argv[1:])
 import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
-from sphpetsc.implicit import ImplicitSolver
-from sphpetsc.materials import Material, storage_coefficient
-from sphpetsc.seepage import Scene, SeepageFace, PrescribedHead, constant
-from sphpetsc.soils import from_name
+from sphpetsc.time import ImplicitSolver
+from sphpetsc.scene.materials import Material, storage_coefficient
+from sphpetsc.scene import Scene, SeepageFace, PrescribedHead, constant
+from sphpetsc.scene.soils import from_name
 
 opts = PETSc.Options()
 n = opts.getInt("bench_n", 316)

@@ -25,10 +25,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from sphpetsc.analytic import example1_pressure_head, gardner_steady_state  # noqa: E402
-from sphpetsc.examples import TABLE3, example1_column  # noqa: E402
+from sphpetsc.analysis.analytic import example1_pressure_head, gardner_steady_state  # noqa: E402
+from sphpetsc.scene.examples import TABLE3, example1_column  # noqa: E402
 from sphpetsc.io import load  # noqa: E402
-from sphpetsc.seepage import ExplicitSolver  # noqa: E402
+from sphpetsc.time import ExplicitSolver  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 TIMES = [0.1, 0.25, 0.5, 1.0, 2.0, 5.0]
@@ -75,7 +75,7 @@ def main():
              "below the water table (H = 0), h = −z initially, flux at the top particle; "
              "explicit step of eq. (62) with the CFL dt of eq. (66), C_CFL = 0.1. Reference: "
              "the exact transient solution of Srivastava & Yeh (1991) "
-             "(`sphpetsc.analytic`, checked against its published table to 5e-7). Max "
+             "(`sphpetsc.analysis.analytic`, checked against its published table to 5e-7). Max "
              "|h_SPH − h_exact| in m over all particles 0 ≤ z ≤ 3 m:", ""]
     for case in CASES:
         lines += [f"### {case} (q = {CASES[case]} m/day)", "",

@@ -33,8 +33,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from sphpetsc import io  # noqa: E402
-from sphpetsc.analytic import load_polubarinova_kochina_dam  # noqa: E402
-from sphpetsc.postprocess import (  # noqa: E402
+from sphpetsc.analysis.analytic import load_polubarinova_kochina_dam  # noqa: E402
+from sphpetsc.analysis.postprocess import (  # noqa: E402
     discharge_through_section, dupuit_charny_discharge, phreatic_line, seepage_exit_height)
 
 CASE = ROOT / "cases" / "muskat_dam.py"
@@ -274,7 +274,7 @@ exit elevation {fmt(r0['exit_exact'], '.3f')} m, discharge Q/K = (H1² − H2²)
 |---|---|---|---|---|---|---|---|---|---|---|
 {chr(10).join(rows)}
 
-* *Exit elevation*: `sphpetsc.postprocess.seepage_exit_height` — the top of the wet run of the
+* *Exit elevation*: `sphpetsc.analysis.postprocess.seepage_exit_height` — the top of the wet run of the
   downstream face row (particles within 0.75 sqrt(V̄) of x = L, wet: h >= −1e-4 m), refined by
   extrapolating h of the two lowest dry face particles linearly to h = 0 (clipped to the gap
   between the highest wet and the lowest dry particle). In brackets: the highest wet particle.

@@ -9,8 +9,8 @@ Run::
     python -m sphpetsc cases/evaporation_1d.py -o out/evaporation_1d [--dx 0.02] [--t-end 5]
 """
 
-from sphpetsc.examples import example1_column
-from sphpetsc.solvers import make_solver
+from sphpetsc.scene.examples import example1_column
+from sphpetsc.time import make_solver
 
 
 def setup(dx: float = 0.02, t_end: float = 5.0, n_out: int = 10, q: float = -0.002,

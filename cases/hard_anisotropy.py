@@ -26,9 +26,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from hard_common import ALL, run, table1_material  # noqa: E402
 
-from sphpetsc.materials import permeability_tensor  # noqa: E402
-from sphpetsc.seepage import PrescribedHead, Scene, constant  # noqa: E402
-from sphpetsc.solvers import make_solver  # noqa: E402
+from sphpetsc.scene.materials import permeability_tensor  # noqa: E402
+from sphpetsc.scene import PrescribedHead, Scene, constant  # noqa: E402
+from sphpetsc.time import make_solver  # noqa: E402
 
 # ---- Parameters -------------------------------------------------------------------------------
 RATIO, ANGLE = 100.0, 30.0

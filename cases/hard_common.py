@@ -4,7 +4,7 @@ Project issue 5, deliverable 3 — hard cases stay numerically stable. Each hard
 defines
 
 * ``scene(**params) -> Scene`` and ``setup(integrator=..., method=..., **params)`` returning a
-  solver through :func:`sphpetsc.solvers.make_solver`;
+  solver through :func:`sphpetsc.time.make_solver`;
 * ``TEST`` / ``FULL``: the parameters of the CI (short) and the bench (full) versions;
 * ``INTEGRATORS``: the (integrator, method) pairs that make sense for the case;
 * ``bounds(solver, params)``: the (lo, hi) the maximum/comparison principle allows for the
@@ -25,9 +25,9 @@ from contextlib import contextmanager
 import numpy as np
 from petsc4py import PETSc
 
-from sphpetsc.materials import Material, skeleton_bulk_modulus, storage_coefficient
-from sphpetsc.seepage import Scene
-from sphpetsc.soils import from_name
+from sphpetsc.scene.materials import Material, skeleton_bulk_modulus, storage_coefficient
+from sphpetsc.scene import Scene
+from sphpetsc.scene.soils import from_name
 
 __all__ = ["IMPLICIT", "ALL", "TABLE1", "table1_soil", "table1_material", "column_scene",
            "petsc_options", "run", "evaluate", "forced_failure"]

@@ -28,10 +28,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from hard_common import IMPLICIT, table1_material  # noqa: E402
 
-from sphpetsc.generators import generate  # noqa: E402
-from sphpetsc.geometry import Domain  # noqa: E402
-from sphpetsc.seepage import PrescribedHead, Scene, SeepageFace, equilibrium  # noqa: E402
-from sphpetsc.solvers import make_solver  # noqa: E402
+from sphpetsc.sph.generators import generate  # noqa: E402
+from sphpetsc.scene.geometry import Domain  # noqa: E402
+from sphpetsc.scene import PrescribedHead, Scene, SeepageFace, equilibrium  # noqa: E402
+from sphpetsc.time import make_solver  # noqa: E402
 
 # ---- Parameters -------------------------------------------------------------------------------
 L, HEIGHT, CORE = 8.0, 3.0, (3.5, 4.5)
@@ -44,7 +44,7 @@ EXPLICIT = dict(t_end=0.5)
 INTEGRATORS = [("explicit", None), *IMPLICIT]
 #: bench-only rows with other operators: (integrator, method, PETSc options, label). Eq. (39)
 #: is conservative and monotone; "conservative" is conservative and exact for quadratics but
-#: has negative pair conductances (sphpetsc.conservative)
+#: has negative pair conductances (sphpetsc.sph.conservative)
 EXTRA = [("implicit", "modified-picard", {"seepage_scheme": "espanol-revenga"},
           "modified-picard, eq. 39"),
          ("implicit", "modified-picard", {"seepage_scheme": "conservative"},

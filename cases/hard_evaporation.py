@@ -24,8 +24,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from hard_common import ALL, column_scene, run, table1_material  # noqa: E402
 
-from sphpetsc.seepage import PrescribedHead, equilibrium  # noqa: E402
-from sphpetsc.solvers import make_solver  # noqa: E402
+from sphpetsc.scene import PrescribedHead, equilibrium  # noqa: E402
+from sphpetsc.time import make_solver  # noqa: E402
 
 # ---- Parameters -------------------------------------------------------------------------------
 H_TOP = -100.0

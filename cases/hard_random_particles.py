@@ -27,10 +27,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from hard_common import ALL, column_scene, run, table1_material  # noqa: E402
 
-from sphpetsc.generators import generate  # noqa: E402
-from sphpetsc.geometry import Domain  # noqa: E402
-from sphpetsc.seepage import PrescribedHead, Scene, equilibrium  # noqa: E402
-from sphpetsc.solvers import make_solver  # noqa: E402
+from sphpetsc.sph.generators import generate  # noqa: E402
+from sphpetsc.scene.geometry import Domain  # noqa: E402
+from sphpetsc.scene import PrescribedHead, Scene, equilibrium  # noqa: E402
+from sphpetsc.time import make_solver  # noqa: E402
 
 # ---- Parameters -------------------------------------------------------------------------------
 WIDTH, HEIGHT = 0.5, 1.0
@@ -40,7 +40,7 @@ INTEGRATORS = ALL
 TEST_INTEGRATORS = [ALL[0], ALL[3]]  # Picard 26 s, modified Picard 8 s: bench only
 #: bench-only rows with other operators (integrator, method, PETSc options, label): eq. (39)
 #: is monotone and conservative but not consistent; "conservative" is consistent and
-#: conservative but not monotone (sphpetsc.conservative)
+#: conservative but not monotone (sphpetsc.sph.conservative)
 EXTRA = [("implicit", "newton", {"seepage_scheme": "espanol-revenga"}, "newton, eq. 39"),
          ("implicit", "newton", {"seepage_scheme": "conservative"}, "newton, conservative")]
 FORCED_DT0 = 0.1
@@ -81,7 +81,7 @@ def bounds(sim, params):
 
 
 def diagnostics(sim, s, params):
-    from sphpetsc.generators import quality
+    from sphpetsc.sph.generators import quality
     try:
         q = quality(particles(params.get("n", 300))).as_dict()
     except Exception:  # quality() is a diagnostic only

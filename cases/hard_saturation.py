@@ -29,8 +29,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from hard_common import (  # noqa: E402
     IMPLICIT, C_TABLE1, C_WATER, column_scene, table1_material)
 
-from sphpetsc.seepage import PrescribedHead, SeepageFace, equilibrium  # noqa: E402
-from sphpetsc.solvers import make_solver  # noqa: E402
+from sphpetsc.scene import PrescribedHead, SeepageFace, equilibrium  # noqa: E402
+from sphpetsc.time import make_solver  # noqa: E402
 
 # ---- Parameters -------------------------------------------------------------------------------
 H_B = 1.2  # m, bottom total head (the column is 1 m high)

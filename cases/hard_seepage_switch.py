@@ -26,23 +26,23 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from hard_common import ALL, run, table1_material  # noqa: E402
 
-from sphpetsc.generators import generate  # noqa: E402
-from sphpetsc.geometry import Domain  # noqa: E402
-from sphpetsc.seepage import PrescribedHead, Scene, SeepageFace, equilibrium  # noqa: E402
-from sphpetsc.solvers import make_solver  # noqa: E402
+from sphpetsc.sph.generators import generate  # noqa: E402
+from sphpetsc.scene.geometry import Domain  # noqa: E402
+from sphpetsc.scene import PrescribedHead, Scene, SeepageFace, equilibrium  # noqa: E402
+from sphpetsc.time import make_solver  # noqa: E402
 
 # ---- Parameters -------------------------------------------------------------------------------
 H_LOW, H_PEAK, TAIL = 0.2, 0.8, 0.2
 # TEST (dx = 0.2): every integrator in CI (measured: Picard 384 steps, modified Picard 470,
 # Newton 207, explicit; modified Picard balance 9.9e-9). The stall recorded here before (Newton
-# dt -> 3e-10 day) no longer occurs after the step-control fixes of sphpetsc.implicit.
+# dt -> 3e-10 day) no longer occurs after the step-control fixes of sphpetsc.time.implicit.
 TEST = dict(dx=0.2, period=1.0, t_end=2.0, n_out=4, dt_max=0.01)
 FULL = dict(dx=0.1, period=1.0, t_end=2.0, n_out=8, dt_max=0.05)
 INTEGRATORS = ALL
 TEST_INTEGRATORS = ALL
 FORCED_DT0 = 0.5
 #: -snes_max_it 3 recovers too but takes 8005 steps (4671 rejections, 20 s): the forced failure
-#: is the head-change acceptance test instead (-seepage_dh_max, see sphpetsc.implicit)
+#: is the head-change acceptance test instead (-seepage_dh_max, see sphpetsc.time.implicit)
 FORCED_MAX_IT = 50
 FORCED_OPTIONS = {"seepage_dh_max": "0.1"}
 

@@ -13,8 +13,8 @@ Run::
          -snes_monitor -ksp_type cg -pc_type gamg]
 """
 
-from sphpetsc.examples import example1_column
-from sphpetsc.solvers import make_solver
+from sphpetsc.scene.examples import example1_column
+from sphpetsc.time import make_solver
 
 
 def setup(dx: float = 0.02, t_end: float = 5.0, n_out: int = 10, q: float = 0.1,

@@ -31,12 +31,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from sphpetsc.generators import ParticleSet, generate
-from sphpetsc.geometry import Domain
-from sphpetsc.materials import Material, skeleton_bulk_modulus, storage_coefficient
-from sphpetsc.seepage import PrescribedHead, Scene, SeepageFace
-from sphpetsc.solvers import make_solver
-from sphpetsc.soils import from_name
+from sphpetsc.sph.generators import ParticleSet, generate
+from sphpetsc.scene.geometry import Domain
+from sphpetsc.scene.materials import Material, skeleton_bulk_modulus, storage_coefficient
+from sphpetsc.scene import PrescribedHead, Scene, SeepageFace
+from sphpetsc.time import make_solver
+from sphpetsc.scene.soils import from_name
 
 # ---- Parameters (Section 5.2, Table 1 Examples 2/3) -----------------------------------------
 LENGTH = 1.62  # m, dam length L

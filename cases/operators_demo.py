@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from sphpetsc import operators as ops
-from sphpetsc.assembly import SPHOperators
-from sphpetsc.particles import DistributedParticles, lattice_slice
+from sphpetsc.sph import operators as ops
+from sphpetsc.sph.assembly import SPHOperators
+from sphpetsc.sph.particles import DistributedParticles, lattice_slice
 
 
 class OperatorDemo:

@@ -7,7 +7,7 @@ except the kernel functions. Used to check the vectorised/assembled operators.
 
 import numpy as np
 
-from sphpetsc.kernels import get_kernel
+from sphpetsc.sph.kernels import get_kernel
 
 
 def _neighbours(x, h, i):

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.integrate import quad, simpson
 
-from sphpetsc import analytic
-from sphpetsc.analytic import gardner_steady_state
-from sphpetsc.soils import InvalidParameterError, from_name
+from sphpetsc.analysis import analytic
+from sphpetsc.analysis.analytic import gardner_steady_state
+from sphpetsc.scene.soils import InvalidParameterError, from_name
 
 # The reference tables are rounded to 6 decimals: an exact evaluation of the formula differs
 # from them by at most half a unit in the last place.

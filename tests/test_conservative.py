@@ -12,10 +12,10 @@ import scipy.sparse as sp
 from mpi4py import MPI
 
 from particlesets import interior, jittered, lloyd_square
-from sphpetsc import operators as ops
-from sphpetsc.assembly import SPHOperators
+from sphpetsc.sph import operators as ops
+from sphpetsc.sph.assembly import SPHOperators
 from sphpetsc.errors import InputError
-from sphpetsc.particles import DistributedParticles
+from sphpetsc.sph.particles import DistributedParticles
 
 
 def _ops(x, V, h, **kw):

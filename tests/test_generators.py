@@ -5,7 +5,7 @@ import pytest
 from shapely.geometry import Point, Polygon, box
 
 from sphpetsc.errors import InputError
-from sphpetsc.generators import (
+from sphpetsc.sph.generators import (
     GENERATORS,
     ParticleSet,
     UnknownGeneratorError,
@@ -16,7 +16,7 @@ from sphpetsc.generators import (
     quality,
     smoothing_lengths,
 )
-from sphpetsc.geometry import Domain, GeometryError
+from sphpetsc.scene.geometry import Domain, GeometryError
 
 L_SHAPE = [(0, 0), (2, 0), (2, 1), (1, 1), (1, 2), (0, 2)]
 SMALL = {"lattice": {"spacing": 0.1}, "random": {"n": 200}, "voronoi": {"n": 200, "max_iter": 5},

@@ -5,7 +5,7 @@ import pytest
 from shapely.geometry import Polygon
 
 from sphpetsc.errors import InputError
-from sphpetsc.geometry import Domain, GeometryError
+from sphpetsc.scene.geometry import Domain, GeometryError
 
 L_SHAPE = [(0, 0), (2, 0), (2, 1), (1, 1), (1, 2), (0, 2)]
 

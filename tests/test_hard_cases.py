@@ -230,8 +230,8 @@ def test_contrast_dam_balance_with_conservative_scheme():
 def test_random_particle_error_is_the_disorder():
     """The same 1D infiltration on a lattice of 200 particles: infiltrated volume within 10 %
     of the 1D column (measured 0.095: the tagged top band holds h = 0 up to 0.75 dx deep)."""
-    from sphpetsc.generators import generate
-    from sphpetsc.geometry import Domain
+    from sphpetsc.sph.generators import generate
+    from sphpetsc.scene.geometry import Domain
 
     mod = load("random_particles")
     res = results("random_particles")

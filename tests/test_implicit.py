@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 from petsc4py import PETSc
 
-from sphpetsc.analytic import example1_pressure_head
+from sphpetsc.analysis.analytic import example1_pressure_head
 from sphpetsc.errors import InputError
-from sphpetsc.examples import example1_column
-from sphpetsc.implicit import ImplicitSolver
-from sphpetsc.materials import Material, permeability_tensor
-from sphpetsc.seepage import Scene
-from sphpetsc.soils import from_name
+from sphpetsc.scene.examples import example1_column
+from sphpetsc.time import ImplicitSolver
+from sphpetsc.scene.materials import Material, permeability_tensor
+from sphpetsc.scene import Scene
+from sphpetsc.scene.soils import from_name
 
 
 def _fd_jacobian(sim, h, eps=1e-7):
@@ -126,7 +126,7 @@ def _diffusion_run(theta, dt, n=10):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
     import accuracy_cost as ac
 
-    from sphpetsc.implicit import ImplicitSolver
+    from sphpetsc.time import ImplicitSolver
     sim = ImplicitSolver(ac.scene_2d("lattice", n), method="newton", scheme="lian2021",
                          dt0=dt, dt_max=dt, theta=theta)
     s = sim.run(None)

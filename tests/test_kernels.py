@@ -7,7 +7,7 @@ import pytest
 from scipy.integrate import quad
 
 from sphpetsc.errors import InputError
-from sphpetsc.kernels import KERNELS, get_kernel
+from sphpetsc.sph.kernels import KERNELS, get_kernel
 
 SPHERE = {1: 2.0, 2: 2.0 * math.pi, 3: 4.0 * math.pi}  # surface of the unit sphere in d dims
 

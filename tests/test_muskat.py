@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from sphpetsc import io
-from sphpetsc.analytic import load_polubarinova_kochina_dam
-from sphpetsc.postprocess import (
+from sphpetsc.analysis.analytic import load_polubarinova_kochina_dam
+from sphpetsc.analysis.postprocess import (
     discharge_through_section, dupuit_charny_discharge, phreatic_line, seepage_exit_height)
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -5,7 +5,7 @@ import pytest
 
 import reference
 from particlesets import interior, jittered, lattice, lloyd_square
-from sphpetsc import operators as ops
+from sphpetsc.sph import operators as ops
 from sphpetsc.errors import InputError
 
 
@@ -181,8 +181,8 @@ def test_petsc_mats_and_seepage_form_against_reference(small_set):
     """The assembled Mats (1 rank) and div(k grad H) of eqs. (54)-(57) vs the pairwise sum."""
     from mpi4py import MPI
 
-    from sphpetsc.assembly import SPHOperators
-    from sphpetsc.particles import DistributedParticles
+    from sphpetsc.sph.assembly import SPHOperators
+    from sphpetsc.sph.particles import DistributedParticles
 
     x, V, h, f = small_set
     p = DistributedParticles(MPI.COMM_SELF, x, V, h)
@@ -209,8 +209,8 @@ def test_petsc_mats_and_seepage_form_against_reference(small_set):
 def test_isotropic_scene_builds_no_off_diagonal_operator(small_set):
     from mpi4py import MPI
 
-    from sphpetsc.assembly import SPHOperators
-    from sphpetsc.particles import DistributedParticles
+    from sphpetsc.sph.assembly import SPHOperators
+    from sphpetsc.sph.particles import DistributedParticles
 
     x, V, h, _ = small_set
     o = SPHOperators(DistributedParticles(MPI.COMM_SELF, x, V, h), scheme="lian2021")
@@ -276,7 +276,7 @@ def test_cond_test_matches_numpy_cond():
 
 @pytest.mark.parametrize("scheme", ops.LOCAL_SECOND_DERIVATIVE_SCHEMES)
 def test_component_subset_equals_full_set(small_set, scheme):
-    from sphpetsc.kernels import get_kernel
+    from sphpetsc.sph.kernels import get_kernel
 
     x, V, h, _ = small_set
     xx, v, hh = ops.validate_particles(x, V, h)
@@ -297,8 +297,8 @@ def test_component_subset_equals_full_set(small_set, scheme):
 def test_pair_geometry_kept_only_on_request(small_set):
     from mpi4py import MPI
 
-    from sphpetsc.assembly import SPHOperators
-    from sphpetsc.particles import DistributedParticles
+    from sphpetsc.sph.assembly import SPHOperators
+    from sphpetsc.sph.particles import DistributedParticles
 
     x, V, h, f = small_set
     p = DistributedParticles(MPI.COMM_SELF, x, V, h)

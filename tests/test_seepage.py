@@ -6,12 +6,13 @@ import numpy as np
 import pytest
 
 from mpiutil import mpirun
-from sphpetsc.analytic import example1_pressure_head
+from sphpetsc.analysis.analytic import example1_pressure_head
 from sphpetsc.errors import InputError, SolverError
-from sphpetsc.examples import example1_column
+from sphpetsc.scene.examples import example1_column
 from sphpetsc.io import load
-from sphpetsc.materials import Material
-from sphpetsc.seepage import ExplicitSolver, Flux, PrescribedHead, Scene, SeepageFace, Spring
+from sphpetsc.scene.materials import Material
+from sphpetsc.time import ExplicitSolver
+from sphpetsc.scene import Flux, PrescribedHead, Scene, SeepageFace, Spring
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -152,7 +153,7 @@ def _column(n=31, length=1.5, **kw):
 
 
 def _soil_material(**kw):
-    from sphpetsc.soils import from_name
+    from sphpetsc.scene.soils import from_name
     return Material(soil=from_name("gardner", S_sat=1.0, S_res=0.23, alpha=2.0), k_sat=1.0,
                     porosity=0.4, storage=3e-5, dim=1, **kw)
 
@@ -191,7 +192,7 @@ def test_mirror_layers_make_an_impervious_bottom():
 
 def test_interface_cut_stops_flow_across_it():
     z, args = _column()
-    from sphpetsc.seepage import equilibrium
+    from sphpetsc.scene import equilibrium
 
     sc = Scene(**args, boundaries={"top": z > z[-1] - 0.01}, initial=equilibrium(-1.0),
                output_times=[0.2], interfaces=lambda xi, xj: (xi[:, 0] - 0.775) * (xj[:, 0] - 0.775)

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from sphpetsc import materials, soils
-from sphpetsc.materials import Material, permeability_tensor, storage_coefficient
-from sphpetsc.soils import InvalidParameterError, UnknownModelError, from_name
+from sphpetsc.scene import materials, soils
+from sphpetsc.scene.materials import Material, permeability_tensor, storage_coefficient
+from sphpetsc.scene.soils import InvalidParameterError, UnknownModelError, from_name
 
 # Table 1 of the paper (Examples 2-3, 4, 5, 6) and Table 3 (Example 1).
 TABLE1 = {

@@ -26,7 +26,7 @@ import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from .errors import InputError
+from ..errors import InputError
 
 __all__ = ["DistributedParticles", "rcb_owners", "Halo", "lattice_slice"]
 

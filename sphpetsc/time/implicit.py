@@ -1,7 +1,7 @@
 """Implicit (backward Euler) seepage solvers: Picard, modified Picard, Newton — by options.
 
 One SNES solves each backward-Euler step of the discretised problem
-(:class:`sphpetsc.seepage.SeepageProblem`) for the new pressure head. Two residual forms and
+(:class:`sphpetsc.problem.SeepageProblem`) for the new pressure head. Two residual forms and
 two Jacobians give the classical schemes:
 
 =================  =======================================================================
@@ -56,8 +56,10 @@ import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from .errors import InputError, SolverError
-from .seepage import RunRecorder, Scene, SeepageProblem, _describe
+from ..errors import InputError, SolverError
+from ..io.recorder import RunRecorder
+from ..problem.problem import SeepageProblem, _describe
+from ..scene.scene import Scene
 
 __all__ = ["ImplicitSolver", "METHODS"]
 
@@ -72,7 +74,7 @@ _EV_JAC = PETSc.Log.Event("implicit_jacobian")
 _EV_STEP = PETSc.Log.Event("implicit_step")
 
 #: W, G and the Jacobian share one nonzero pattern (W stores a zero diagonal, see
-#: sphpetsc.assembly): MatAXPY adds value arrays. Measured, 22,500 particles, Newton: MatAXPY
+#: sphpetsc.sph.assembly): MatAXPY adds value arrays. Measured, 22,500 particles, Newton: MatAXPY
 #: 3.78 s of a 9.7 s run with SUBSET_NONZERO_PATTERN
 _SAME = PETSc.Mat.Structure.SAME_NONZERO_PATTERN
 

@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 from scipy.special import erfc
 
-from sphpetsc.soils import InvalidParameterError
+from ..scene.soils import InvalidParameterError
 
 __all__ = [
     "gardner_steady_state",
@@ -404,7 +404,7 @@ def srivastava_yeh_case_a() -> SrivastavaYeh:
 #: Environment variable naming the directory of the reference data files.
 REFERENCE_DIR_ENV: Final[str] = "SPHPETSC_REFERENCE_DIR"
 
-_REPO_ROOT = Path(__file__).resolve().parents[1]
+_REPO_ROOT = Path(__file__).resolve().parents[2]
 _REFERENCE_DIRS: Final[tuple[Path, ...]] = (
     _REPO_ROOT / "tests" / "data" / "reference",
     _REPO_ROOT.parent / "shared" / "reference",

@@ -8,7 +8,7 @@ Lian et al., CMAME 387 (2021) 114169) and :math:`dk_r/dh` (for Jacobians).
 
 Models are chosen by name through a registry::
 
-    >>> from sphpetsc.soils import from_name
+    >>> from sphpetsc.scene.soils import from_name
     >>> soil = from_name(
     ...     "van_genuchten_mualem", S_sat=1.0, S_res=0.0625, g_a=3.383, g_n=1.3774, g_l=1.25
     ... )
@@ -35,7 +35,7 @@ from typing import ClassVar, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sphpetsc.errors import InputError
+from ..errors import InputError
 
 __all__ = [
     "InvalidParameterError",

@@ -13,7 +13,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 
 __all__ = ["Kernel", "CubicSpline", "WendlandC2", "get_kernel", "KERNELS"]
 

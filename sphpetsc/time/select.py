@@ -2,17 +2,18 @@
 
 ``-seepage_integrator explicit|implicit`` (or ``-ts_type beuler`` / ``cn`` for implicit backward Euler / Crank-Nicolson, ``-ts_type
 euler|rk|ssp`` for PETSc's explicit integrators) picks the solver; the case file only says
-which is its default. Options of each solver: :class:`sphpetsc.seepage.ExplicitSolver`,
-:class:`sphpetsc.implicit.ImplicitSolver`.
+which is its default. Options of each solver: :class:`sphpetsc.time.ExplicitSolver`,
+:class:`sphpetsc.time.ImplicitSolver`.
 """
 
 from __future__ import annotations
 
 from petsc4py import PETSc
 
-from .errors import InputError
+from ..errors import InputError
+from ..scene.scene import Scene
+from .explicit import ExplicitSolver
 from .implicit import ImplicitSolver
-from .seepage import ExplicitSolver, Scene
 
 __all__ = ["make_solver", "INTEGRATORS"]
 

@@ -30,10 +30,10 @@ import time
 import numpy as np
 from petsc4py import PETSc
 
+from ..errors import InputError
 from . import operators as ops
-from .errors import InputError
-from .kernels import get_kernel
 from .conservative import conservative_weights
+from .kernels import get_kernel
 from .particles import DistributedParticles
 
 __all__ = ["SPHOperators", "csr_to_petsc"]
@@ -235,7 +235,7 @@ class SPHOperators:
             if conservative:
                 # symmetric pair coefficients closest to the (band-adjusted) eq. (52) ones that
                 # keep every fully supported moving row exact for quadratics
-                # (sphpetsc.conservative); the surface band's eq. (39) pairs start symmetric
+                # (sphpetsc.sph.conservative); the surface band's eq. (39) pairs start symmetric
                 movable = (np.ones(particles.n_local, bool) if surface_candidates is None
                            else np.asarray(surface_candidates, bool))
                 self.constrained = movable & (self.support_offset < CONSERVATIVE_OFFSET_MAX)

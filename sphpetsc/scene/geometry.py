@@ -4,7 +4,7 @@ A :class:`Domain` is the *what* of the spatial discretisation (Section 3.4 of Li
 the 2D continuum to be filled with SPH particles, the named material regions that carry soil
 properties, the named boundary segments on which hydraulic boundary conditions are imposed
 (Section 4) and the internal interface polylines (sheet piles, Fig. 9) across which particle
-pairs are cut. The generators in :mod:`sphpetsc.generators` decide *how* the domain is filled.
+pairs are cut. The generators in :mod:`sphpetsc.sph.generators` decide *how* the domain is filled.
 
 Polygon algebra (validity, union, clipping, distances) is delegated to shapely; the hot loops
 (point-in-region, distance to the boundary, pair/interface crossing) are vectorised numpy over
@@ -32,7 +32,7 @@ from shapely.geometry.polygon import orient
 from shapely.ops import linemerge, unary_union
 from shapely.validation import explain_validity
 
-from .errors import InputError
+from ..errors import InputError
 
 __all__ = [
     "Domain",

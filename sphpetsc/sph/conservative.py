@@ -62,8 +62,8 @@ import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
+from ..errors import SolverError
 from . import operators as ops
-from .errors import SolverError
 
 __all__ = ["conservative_weights", "moment_basis"]
 
@@ -103,10 +103,10 @@ def conservative_weights(particles, geom: ops.PairGeometry, kernel, lian, L: np.
 
     Parameters
     ----------
-    particles : the :class:`~sphpetsc.particles.DistributedParticles` (ghost exchanges).
+    particles : the :class:`~sphpetsc.sph.particles.DistributedParticles` (ghost exchanges).
     geom : pair geometry of the owned rows (both directions of every pair are present).
     kernel : the kernel (its values are the least-squares weights :math:`\\omega_{ij}`).
-    lian : eq. (52) :class:`~sphpetsc.operators.OperatorWeights` of ``components``.
+    lian : eq. (52) :class:`~sphpetsc.sph.operators.OperatorWeights` of ``components``.
     L, gw : eq. (36) normalisations of the owned rows and the plain kernel gradients.
     symmetric_pairs : optional pair mask where ``lian`` already holds symmetric weights
         (:math:`V_i w_{ij} = V_j w_{ji}`, the eq. 39 surface band): there
@@ -116,7 +116,7 @@ def conservative_weights(particles, geom: ops.PairGeometry, kernel, lian, L: np.
 
     Returns
     -------
-    list of :class:`~sphpetsc.operators.OperatorWeights` (no correction term).
+    list of :class:`~sphpetsc.sph.operators.OperatorWeights` (no correction term).
     """
     with _EV_CONS:
         return _build(particles, geom, kernel, lian, L, gw, components, symmetric_pairs,

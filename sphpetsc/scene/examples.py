@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from .conditions import Flux, PrescribedHead
 from .materials import Material, storage_coefficient
-from .seepage import Flux, PrescribedHead, Scene
+from .scene import Scene
 from .soils import from_name
 
 __all__ = ["TABLE3", "example1_column"]

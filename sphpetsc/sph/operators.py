@@ -4,7 +4,7 @@ Everything here works on *pair geometry*: for each row particle *i* the list of 
 with :math:`\\mathbf{r}_{ji} = \\mathbf{x}_j - \\mathbf{x}_i`, the neighbour volume :math:`V_j`
 and the pair smoothing length :math:`h_{ij} = (h_i + h_j)/2`. The same code builds the
 operators of one process (serial convenience calls below) and the rows a rank owns in a
-distributed run (:mod:`sphpetsc.assembly`), so there is one code path for 1 and N ranks.
+distributed run (:mod:`sphpetsc.sph.assembly`), so there is one code path for 1 and N ranks.
 
 Every operator is linear and has the form
 
@@ -28,7 +28,7 @@ Second derivatives (``second_derivatives``), components ordered xx, yy[, zz], xy
     gradient and all second derivatives at once; exact for every quadratic field;
     ``"conservative"``    symmetric pair coefficients (V_i w_ij = V_j w_ji, a pure pair flux)
     closest to the symmetrised eq. (52) weights under the moment conditions of quadratic
-    exactness, found by one global solve (:mod:`sphpetsc.conservative`).
+    exactness, found by one global solve (:mod:`sphpetsc.sph.conservative`).
 
 Notes
 -----
@@ -48,7 +48,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
-from .errors import InputError
+from ..errors import InputError
 from .kernels import Kernel, get_kernel
 
 __all__ = [
@@ -560,7 +560,7 @@ def second_derivative_weights(
     if scheme == "conservative":
         raise InputError(
             "the 'conservative' weights need a global solve over all particles: build them "
-            "with sphpetsc.assembly.SPHOperators (or call operators.second_derivatives)")
+            "with sphpetsc.sph.assembly.SPHOperators (or call operators.second_derivatives)")
     if scheme == "espanol-revenga":
         F = _F_hat(geom, _grad_w(geom, kernel) if gw is None else gw)
         return [OperatorWeights(geom.Vj * _D(geom, m, n) * F) for m, n in comps]
@@ -736,7 +736,7 @@ def second_derivatives(points, volumes, h, f, scheme: str = "lian2021", kernel: 
 
 def _conservative_serial(points, volumes, h, f, kernel):
     """``second_derivatives(scheme="conservative")``: the Mats of
-    :class:`~sphpetsc.assembly.SPHOperators` on one rank (the weights need a global solve)."""
+    :class:`~sphpetsc.sph.assembly.SPHOperators` on one rank (the weights need a global solve)."""
     from mpi4py import MPI
 
     from .assembly import SPHOperators

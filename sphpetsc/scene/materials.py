@@ -28,7 +28,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sphpetsc.soils import InvalidParameterError, SoilModel
+from .soils import InvalidParameterError, SoilModel
 
 __all__ = [
     "GAMMA_W",
@@ -216,7 +216,7 @@ class Material:
     Parameters
     ----------
     soil
-        The hydraulic model (:mod:`sphpetsc.soils`), e.g. ``soils.from_name("gardner", ...)``.
+        The hydraulic model (:mod:`sphpetsc.scene.soils`), e.g. ``soils.from_name("gardner", ...)``.
     k_sat
         Saturated permeability :math:`\mathbf{k}^{sat}`: a scalar (isotropic, needs ``dim``), or a
         symmetric positive semi-definite 2x2 or 3x3 tensor (see :func:`permeability_tensor`).
@@ -259,7 +259,7 @@ class Material:
     ) -> None:
         if soil is not None and not isinstance(soil, SoilModel):
             raise InvalidParameterError(
-                "soil", soil, "must be a sphpetsc.soils.SoilModel, or None (always saturated)")
+                "soil", soil, "must be a sphpetsc.scene.soils.SoilModel, or None (always saturated)")
         if k_unit not in TIME_UNITS:
             valid = ", ".join(TIME_UNITS)
             raise InvalidParameterError("k_unit", k_unit, f"valid units are {valid}")

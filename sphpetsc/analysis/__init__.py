@@ -1,0 +1,1 @@
+"""Reference solutions (:mod:`.analytic`) and post-processing of run output (:mod:`.postprocess`)."""

@@ -1,0 +1,1 @@
+"""The command line and what the user sees: case files, options, progress, summaries."""

@@ -1,0 +1,385 @@
+"""SeepageProblem: the scene discretised on distributed particles (terms, boundary data)."""
+
+from __future__ import annotations
+
+import numpy as np
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from ..errors import InputError, SolverError
+from ..scene.conditions import Flux, PrescribedHead, SeepageFace, Spring, _as_function
+from ..scene.scene import Scene
+from ..sph.assembly import SPHOperators
+from ..sph.particles import DistributedParticles
+from .flux import FluxTerm, HarmonicFluxTerm
+from .state import Retention, State
+
+__all__ = ["SeepageProblem"]
+
+_EV_SETUP = PETSc.Log.Event("seepage_setup")
+
+
+class SeepageProblem:
+    """The scene on distributed particles: operators, terms, boundary data (collective).
+
+    Options (prefix ``seepage_``, command line wins): ``-seepage_scheme``
+    (lian2021|consistent|espanol-revenga), ``-seepage_kernel`` (cubic|wendland),
+    ``-seepage_averaging`` (arithmetic|harmonic), ``-seepage_surface_weights``
+    (plain|scheme: the conservative surface band, or the paper's literal eq. 72),
+    ``-seepage_surface_threshold`` (0.95, eq. 68).
+    """
+
+    def __init__(self, scene: Scene, *, comm=None, scheme: str = "lian2021",
+                 kernel: str = "cubic", averaging: str = "arithmetic",
+                 surface_weights: str = "plain"):
+        scene.validate()
+        self.scene = scene
+        if comm is None:
+            comm = PETSc.COMM_WORLD.tompi4py()
+        self.comm = comm if isinstance(comm, MPI.Comm) else comm.tompi4py()
+        opts = PETSc.Options("seepage_")
+        self.scheme = opts.getString("scheme", scheme)
+        self.kernel = opts.getString("kernel", kernel)
+        self.averaging = opts.getString("averaging", averaging)
+        if self.averaging not in ("arithmetic", "harmonic"):
+            raise InputError(f"unknown averaging {self.averaging!r}; valid: arithmetic, harmonic")
+        self.surface_weights = opts.getString("surface_weights", surface_weights)
+        self.surface_threshold = opts.getReal("surface_threshold", 0.95)
+        with _EV_SETUP:
+            self._build()
+
+    def _build(self):
+        sc, comm = self.scene, self.comm
+        n = len(sc.points)
+        a, b = comm.rank * n // comm.size, (comm.rank + 1) * n // comm.size
+        names = list(sc.boundaries)
+        self.boundary_names = names
+        tag = np.zeros(n, np.int32)
+        for bit, name in enumerate(names):
+            tag |= np.asarray(sc.boundaries[name], bool).astype(np.int32) << bit
+        self.p = p = DistributedParticles(
+            comm, sc.points[a:b], sc.volumes[a:b], sc.h[a:b], region=sc.region[a:b],
+            tag=tag[a:b], gid=np.arange(a, b))
+        mats = sc.materials
+        self.needs_off = any(m.needs_off_diagonal for m in mats.values())
+        self.anisotropic = any(m.is_anisotropic for m in mats.values())
+        cut = None
+        if sc.interfaces is not None:
+            cut = lambda geom, x_all: sc.interfaces(x_all[geom.row], x_all[geom.col])  # noqa
+        # prescribed-head particles are boundary data, not a free surface of the flow: the
+        # conservative surface band is built only from free-surface particles that move
+        fixed_bits = 0
+        for bname, cond in sc.conditions:
+            if isinstance(cond, PrescribedHead):
+                fixed_bits |= 1 << names.index(bname)
+        movable = (p.tag & fixed_bits) == 0
+        if sc.mirror is not None:
+            movable &= sc.mirror[p.gid] < 0
+        kw = {"keep_geometry": True} if self.averaging == "harmonic" else {}
+        kw["surface_candidates"] = movable
+        self.ops = SPHOperators(p, scheme=self.scheme, kernel=self.kernel,
+                                anisotropic=self.needs_off, cut=cut,
+                                surface_weights=self.surface_weights,
+                                surface_threshold=self.surface_threshold, **kw)
+        self.z = p.x[:, -1].copy()
+        self.gravity_z = self.z if sc.gravity else np.zeros(p.n_local)
+        # per-particle material data
+        self.region_index = {rid: np.flatnonzero(p.region == rid) for rid in mats}
+        d = p.dim
+        self.ksat = np.zeros((p.n_local, d, d))
+        self.porosity = np.zeros(p.n_local)
+        self.Cl = np.zeros(p.n_local)
+        for rid, idx in self.region_index.items():
+            m = mats[rid]
+            self.ksat[idx] = m.k_sat
+            self.porosity[idx] = m.porosity
+            self.Cl[idx] = m.storage
+        self.kmax_sat = np.linalg.eigvalsh(self.ksat)[:, -1] if p.n_local else np.zeros(0)
+        self.retention = Retention(mats, self.region_index) if any(
+            m.soil is not None for m in mats.values()) else None
+        self.free_surface = self.ops.free_surface
+        self.correct = p.global_vector(np.where(self.free_surface, 0.0, 1.0))
+        self.flux = HarmonicFluxTerm(self) if self.averaging == "harmonic" else FluxTerm(self)
+        # mirror particles (eq. 74): copy H and k of the linked soil particle each evaluation
+        self.mirror = np.zeros(p.n_local, bool)
+        self._mirror_scatter = None
+        if sc.mirror is not None:
+            link = sc.mirror[p.gid]
+            self.mirror = link >= 0
+            ao = PETSc.AO().createBasic(p.gid.astype(PETSc.IntType), p.rows.astype(
+                PETSc.IntType), comm=comm)
+            src_rows = ao.app2petsc(link[self.mirror].astype(PETSc.IntType))
+            self.mirror_link_rows = np.asarray(src_rows, dtype=np.int64)
+            self._mirror_buf = PETSc.Vec().createSeq(int(self.mirror.sum()))
+            is_from = PETSc.IS().createGeneral(src_rows, comm=PETSc.COMM_SELF)
+            self._mirror_scatter = PETSc.Scatter().create(
+                p.global_vector(), is_from, self._mirror_buf, None)
+        # boundary conditions
+        self.bc = []
+        for bname, cond in sc.conditions:
+            bit = names.index(bname)
+            idx = np.flatnonzero((p.tag >> bit) & 1)
+            self.bc.append((bname, cond, idx))
+        self.fixed = self.mirror.copy()
+        for _, cond, idx in self.bc:
+            if isinstance(cond, PrescribedHead):
+                self.fixed[idx] = True
+        self.counted = ~self.fixed  # particles whose water is the domain's storage
+        self.counted[self.mirror] = False
+        self.flux_area = np.ones(p.n_local) if d == 1 else p.volume ** ((d - 1) / d)
+        self._H = p.global_vector()
+        self._g = p.global_vector()
+        self.effects = self._effects()
+
+    def _effects(self) -> list[str]:
+        sc = self.scene
+        eff = []
+        if any(m.storage > 0 for m in sc.materials.values()):
+            eff.append("storage")
+        if self.retention is not None:
+            eff.append("retention")
+        if sc.gravity:
+            eff.append("gravity")
+        eff.append(self.flux.name if self.averaging == "arithmetic" else "harmonic_mean")
+        if self.averaging == "harmonic":
+            eff.append("anisotropic_flux" if self.anisotropic else "isotropic_flux")
+        if self.needs_off:
+            eff.append("off_diagonal_flux")
+        if self.comm.allreduce(int(self.free_surface.sum())):
+            eff.append("free_surface")
+        if sc.interfaces is not None:
+            eff.append("interface_cut")
+        if self.comm.allreduce(int(self.mirror.sum())):
+            eff.append("mirror_boundary")
+        eff += [f"{c.kind}:{b}" for b, c in sc.conditions]
+        return eff
+
+    def option_values(self) -> dict:
+        return {"-seepage_scheme": self.scheme, "-seepage_kernel": self.kernel,
+                "-seepage_averaging": self.averaging,
+                "-seepage_surface_weights": self.surface_weights,
+                "-seepage_surface_threshold": self.surface_threshold}
+
+    # ---- evaluation -----------------------------------------------------------------------
+    def state(self, h: np.ndarray, *, derivatives: bool = False) -> State:
+        """Constitutive state (k_r, C̃, water content) of the owned particles."""
+        n = len(h)
+        st = State(h=h, H=h + self.gravity_z, kr=np.ones(n), C=self.Cl.copy(),
+                   water=self.Cl * h + self.porosity, Sr=np.ones(n),
+                   dkr=np.zeros(n) if derivatives else None,
+                   dC=np.zeros(n) if derivatives else None)
+        if self.retention is not None:
+            self.retention.apply(st, derivatives=derivatives)
+        return st
+
+    def _mirror(self, st: State, Hvec: PETSc.Vec):
+        """Eq. (74): mirror particles take H and k of their soil particle."""
+        if self._mirror_scatter is None:
+            return
+        Hvec.getArray()[:] = st.H
+        self._mirror_scatter.scatter(Hvec, self._mirror_buf)
+        Hm = self._mirror_buf.getArray(readonly=True).copy()
+        tmp = self._g
+        tmp.getArray()[:] = st.kr
+        self._mirror_scatter.scatter(tmp, self._mirror_buf)
+        st.H[self.mirror] = Hm
+        st.kr[self.mirror] = self._mirror_buf.getArray(readonly=True)
+
+    def divergence(self, st: State, out: PETSc.Vec) -> PETSc.Vec:
+        """∇·(k∇H) (eq. 57/72) of a state, per owned particle (water per volume per time)."""
+        self._mirror(st, self._H)
+        self._H.getArray()[:] = st.H
+        self.flux.apply(st, self._H, out)
+        return out
+
+    def sources(self, t: float) -> np.ndarray:
+        """Boundary flux sources q A_i / V_i (water per volume per time)."""
+        src = np.zeros(self.p.n_local)
+        for _, cond, idx in self.bc:
+            if isinstance(cond, Flux):
+                src[idx] += _as_function(cond.q)(t) * self.flux_area[idx] / self.p.volume[idx]
+        return src
+
+    def boundary_inflow_rate(self, t: float) -> float:
+        """Total prescribed-flux inflow (volume per time per unit width)."""
+        local = 0.0
+        for _, cond, idx in self.bc:
+            if isinstance(cond, Flux):
+                local += float((_as_function(cond.q)(t) * self.flux_area[idx]).sum())
+        return self.comm.allreduce(local)
+
+    def fixed_exchange_rate(self, st: State) -> float:
+        """Water entering the domain through prescribed-head particles per unit time.
+
+        The pair fluxes of eq. (57) from prescribed-head particles j into free particles i,
+        as the receiving particles see them,
+
+        .. math:: Q_{in} = \sum_{i\,\text{free}} V_i \sum_{j\,\text{fixed}} w_{ij}\,
+                  \bar k_{ij} (H_j - H_i),
+
+        evaluated with the column-restricted Mats :math:`W_f = W\,\mathrm{diag}(\chi_{fixed})`
+        in the arithmetic-mean split. Whatever else changes the storage (the first-derivative
+        correction of eq. 57 and any pair asymmetry of disordered sets) is not booked here and
+        shows up as the balance error.
+        """
+        if not self.comm.allreduce(int((self.fixed & ~self.mirror).any())):
+            return 0.0
+        p = self.p
+        if getattr(self, "_W_fixed", None) is None:
+            chi = p.global_vector((self.fixed & ~self.mirror).astype(float))
+            self._W_fixed = {}
+            for c in self.ops.components:
+                Wf = self.ops.W[c].duplicate(copy=True)
+                Wf.diagonalScale(None, chi)
+                self._W_fixed[c] = Wf
+            self._ones = p.global_vector(np.ones(p.n_local))
+            self._t = [p.global_vector() for _ in range(6)]
+        free = ~self.fixed
+        total = np.zeros(p.n_local)
+        a, b, c_, kv, H, tmp = self._t
+        H.getArray()[:] = st.H
+        for c in self.ops.components:
+            fac = 1.0 if c[0] == c[1] else 2.0
+            kc = st.kr * self.ksat[:, c[0], c[1]]
+            kv.getArray()[:] = kc
+            Wf = self._W_fixed[c]
+            Wf.mult(H, a)
+            Wf.mult(self._ones, b)
+            tmp.getArray()[:] = kc * st.H
+            Wf.mult(tmp, c_)
+            Wf.mult(kv, tmp)
+            total += 0.5 * fac * (kc * a.getArray(readonly=True) - kc * st.H * b.getArray(
+                readonly=True) + c_.getArray(readonly=True) - st.H * tmp.getArray(readonly=True))
+        return self.comm.allreduce(float((p.volume * total)[free].sum()))
+
+    def fixed_values(self, t: float, h: np.ndarray):
+        """Set prescribed heads (in place)."""
+        for _, cond, idx in self.bc:
+            if isinstance(cond, PrescribedHead):
+                h[idx] = cond.value(t, self.z[idx], self.p.x[idx])
+
+    def limits(self) -> list:
+        """The (index, upper bound function, balance key) of every switching boundary."""
+        out = []
+        for _, cond, idx in self.bc:
+            if isinstance(cond, SeepageFace):
+                out.append((idx, lambda t, i=idx, c=cond: np.full(len(i), c.h_max),
+                            "seepage_out"))
+            elif isinstance(cond, Spring):
+                out.append((idx, lambda t, i=idx, c=cond: c.H_max - self.z[i], "spring_out"))
+            elif isinstance(cond, Flux) and cond.ponding:
+                out.append((idx, lambda t, i=idx, c=cond: np.full(len(i), c.h_max), "runoff"))
+        return out
+
+    def apply_limits(self, t: float, h: np.ndarray, balance: dict):
+        """Seepage face, ponding and spring limits after a step; book the removed water."""
+        V = self.p.volume
+        for idx, upper, key in self.limits():
+            lim = upper(t)
+            over = h[idx] > lim
+            if over.any():
+                j = idx[over]
+                w_before = self._water_at(j, h[j])
+                h[j] = lim[over]
+                balance[key] += float((V[j] * (w_before - self._water_at(j, h[j]))).sum())
+        for _, cond, idx in self.bc:
+            if isinstance(cond, Flux) and cond.h_min is not None:
+                h[idx] = np.maximum(h[idx], cond.h_min)
+
+    def _water_at(self, idx: np.ndarray, h: np.ndarray) -> np.ndarray:
+        """Water per volume s(h) at the particles ``idx`` only."""
+        w = self.Cl[idx] * h + self.porosity[idx]
+        if self.retention is not None:
+            for soil, n, ridx in self.retention.parts:
+                sel = np.isin(idx, ridx)
+                if sel.any():
+                    w[sel] += n * soil.saturation(h[sel]) - n
+        return w
+
+    def storage(self, h: np.ndarray) -> float:
+        """Water in the domain (counted particles), per unit width."""
+        st = self.state(h)
+        return self.comm.allreduce(float((self.p.volume * st.water)[self.counted].sum()))
+
+    def gradient(self, f: PETSc.Vec, m: int) -> np.ndarray:
+        self.ops.gradient(f, m, self._g)
+        return self._g.getArray(readonly=True).copy()
+
+    def discharge(self, st: State) -> np.ndarray:
+        """Specific discharge q = −k∇H by eq. (60): the pair-averaged permeability,
+
+        .. math:: \\mathbf{q}_i = -\\sum_j V_j \\bar{\\mathbf{k}}_{ij} (H_j - H_i)
+                  \\tilde\\nabla_i W_{ij}
+                  = -\\tfrac12[\\mathbf{k}_i G H + G(\\mathbf{k} H) - H\\, G\\mathbf{k}]_i ,
+
+        which balances the flux between i and j (Darcy sign: q points down the head gradient).
+        """
+        p = self.p
+        d = p.dim
+        H = p.global_vector(st.H)
+        q = np.zeros((p.n_local, d))
+        for m in range(d):
+            for n in range(d):
+                kc = st.kr * self.ksat[:, m, n]
+                if not np.any(kc):
+                    continue
+                kv = p.global_vector(kc)
+                kh = p.global_vector(kc * st.H)
+                gH = self.gradient(H, n)
+                gkH = self.gradient(kh, n)
+                gk = self.gradient(kv, n)
+                q[:, m] -= 0.5 * (kc * gH + gkH - st.H * gk)
+        return q
+
+    def stable_dt(self, h: np.ndarray, cfl: float) -> float:
+        r"""Eq. (66) with the current C̃ and the permeability the particle actually sees.
+
+        .. math:: \Delta t \le C_{CFL} \min_i \tilde C_i \hbar_i^2 / k^{eff}_i, \qquad
+                  k^{eff}_i = \max\Big(k_i,\ \frac{\sum_m \tfrac12[k^{mm}_i (W^{mm}1)_i
+                  + (W^{mm}k^{mm})_i]}{\sum_m (W^{mm}1)_i}\Big)
+
+        The second term is the weighted mean of the pair permeabilities
+        :math:`\bar k_{ij} = (k_i + k_j)/2` of eq. (57), i.e. the operator's diagonal per unit
+        weight: a dry particle next to a wet one takes the step of the wet pair (with k_i alone
+        the first step at a wetting front overshoots). The paper writes k_sat, the saturated
+        bound. Global minimum over free particles.
+        """
+        st = self.state(h)
+        kk = st.kr * self.kmax_sat
+        num = np.zeros(self.p.n_local)
+        den = np.zeros(self.p.n_local)
+        kv, out = self._H, self._g
+        for c in self.ops.components:
+            if c[0] != c[1]:
+                continue
+            kc = st.kr * self.ksat[:, c[0], c[1]]
+            kv.getArray()[:] = kc
+            self.ops.W[c].mult(kv, out)
+            r = self.ops.rowsum[c].getArray(readonly=True)
+            num += 0.5 * (kc * r + out.getArray(readonly=True))
+            den += r
+        with np.errstate(divide="ignore", invalid="ignore"):
+            kpair = np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+        kk = np.maximum(kk, kpair * self.kmax_sat / np.maximum(
+            np.einsum("pmm->p", self.ksat) / self.p.dim, 1e-300))
+        free = ~self.fixed
+        with np.errstate(divide="ignore"):
+            dt = np.where(kk > 0, cfl * st.C * self.p.h**2 / np.where(kk > 0, kk, 1.0), np.inf)
+        local = float(dt[free].min()) if free.any() else np.inf
+        return self.comm.allreduce(local, op=MPI.MIN)
+
+    def check_finite(self, h: np.ndarray, step: int, t: float):
+        bad = ~np.isfinite(h)
+        if self.comm.allreduce(int(bad.sum())):
+            i = int(self.p.gid[np.argmax(bad)]) if bad.any() else -1
+            i = self.comm.allreduce(i, op=MPI.MAX)
+            raise SolverError(f"non-finite pressure head at step {step}, t = {t:g} "
+                              f"{self.scene.time_unit}, particle {i}; last good output kept")
+
+
+def _describe(comm, title: str, values: dict):
+    if comm.rank == 0:
+        print(f"sphpetsc {title} options (current values):")
+        for k, v in values.items():
+            print(f"  {k} <{v}>")
+

@@ -1,0 +1,50 @@
+"""Constitutive state of the particles and the retention term (eqs. 29-32, 75)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["State", "Retention"]
+
+
+@dataclass
+class State:
+    """Constitutive state of the owned particles for a pressure head h."""
+
+    h: np.ndarray
+    H: np.ndarray
+    kr: np.ndarray  # relative permeability
+    C: np.ndarray  # capacity C~ = C_l + n dS_r/dh (eq. 30)
+    water: np.ndarray  # water per unit volume s(h) = n S_r + C_l h
+    Sr: np.ndarray
+    dkr: np.ndarray | None = None  # dk_r/dh (for Newton)
+    dC: np.ndarray | None = None
+
+
+class Retention:
+    """Unsaturated soil curves per region: S_r(h), k_r(h), dS_r/dh (eqs. 31–32, 75)."""
+
+    name = "retention"
+
+    def __init__(self, materials: dict, region_index: dict):
+        self.parts = [(materials[r].soil, materials[r].porosity, idx)
+                      for r, idx in region_index.items() if materials[r].soil is not None]
+        self.evaluations = 0
+
+    def apply(self, st: State, *, derivatives: bool):
+        self.evaluations += 1
+        for soil, n, idx in self.parts:
+            s = soil.state(st.h[idx])
+            st.kr[idx] = s.relative_permeability
+            st.Sr[idx] = s.saturation
+            st.C[idx] += n * s.dsaturation_dh
+            st.water[idx] += n * s.saturation - n  # relative to the saturated content
+            if derivatives:
+                st.dkr[idx] = s.drelative_permeability_dh
+                eps = 1e-7 * np.maximum(1.0, np.abs(st.h[idx]))
+                dS2 = (soil.dsaturation_dh(st.h[idx] + eps)
+                       - soil.dsaturation_dh(st.h[idx] - eps)) / (2 * eps)
+                st.dC[idx] = n * dS2
+

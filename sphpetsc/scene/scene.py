@@ -1,0 +1,206 @@
+"""The Scene: what exists (particles, regions, materials, conditions, initial state, outputs).
+
+A scene only declares; :class:`sphpetsc.problem.SeepageProblem` discretises it and a solver of
+:mod:`sphpetsc.time` advances it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..errors import InputError
+from ..sph import operators as ops
+from .conditions import BOUNDARY_CONDITIONS
+from .materials import Material
+
+__all__ = ["Scene"]
+
+
+@dataclass
+class Scene:
+    """What exists: particles, materials, initial state, boundary conditions, probes, outputs.
+
+    Parameters
+    ----------
+    points, volumes, h : the particle set (N, d), (N,), scalar or (N,).
+    region : (N,) int region id per particle (default 0).
+    region_names : mapping id -> name.
+    boundaries : mapping boundary name -> (N,) bool mask of the particles on it.
+    mirror : optional (N,) int array: for a boundary particle of an impervious boundary the
+        index of the soil particle it mirrors (eq. 74), −1 for every other particle.
+    interfaces : optional callable ``cut(x_i, x_j) -> bool mask`` of pairs crossing an
+        impermeable interface (e.g. ``Domain.pair_crosses_interface``).
+    gravity : H = h + z if true, H = h otherwise (horizontal plane problems).
+    """
+
+    points: np.ndarray
+    volumes: np.ndarray
+    h: np.ndarray | float
+    region: np.ndarray | None = None
+    region_names: dict = field(default_factory=dict)
+    boundaries: dict = field(default_factory=dict)
+    materials: dict = field(default_factory=dict)
+    conditions: list = field(default_factory=list)
+    initial: Callable | None = None
+    output_times: np.ndarray | None = None
+    probes: dict = field(default_factory=dict)
+    gravity: bool = True
+    mirror: np.ndarray | None = None
+    interfaces: Callable | None = None
+    name: str = "scene"
+
+    def __post_init__(self):
+        self.points = np.asarray(self.points, dtype=float)
+        if self.points.ndim == 1:
+            self.points = self.points[:, None]
+        n = len(self.points)
+        self.volumes = np.broadcast_to(np.asarray(self.volumes, float), (n,)).copy()
+        self.h = np.broadcast_to(np.asarray(self.h, float), (n,)).copy()
+        self.region = np.zeros(n, np.int32) if self.region is None else np.asarray(
+            self.region, np.int32)
+        if self.mirror is not None:
+            self.mirror = np.asarray(self.mirror, np.int64)
+        ops.validate_particles(self.points, self.volumes, self.h)
+
+    @classmethod
+    def from_particles(cls, pset, *, layers: dict | None = None, interfaces=None, **kw):
+        """A scene from a :class:`sphpetsc.sph.generators.ParticleSet`.
+
+        Boundary masks come from the set's named segments. Its boundary-particle layers
+        (``pset.ghosts``) are appended as particles: ``layers`` maps a segment name to
+        ``"mirror"`` (impervious boundary, eq. 74) or ``"prescribed"`` (they join the boundary
+        mask ``<name>_layers`` for a prescribed-head condition). ``interfaces`` (a
+        :class:`sphpetsc.scene.geometry.Domain`) cuts the pairs crossing its interfaces.
+        """
+        pts, vol, h = pset.points, pset.volumes, pset.h
+        region = np.where(pset.region_ids < 0, 0, pset.region_ids)
+        n = len(pts)
+        boundaries = {}
+        for name in pset.boundary_names:
+            mask = np.zeros(n, bool)
+            mask[pset.tagged(name)] = True
+            boundaries[name] = mask
+        mirror = None
+        g = pset.ghosts
+        if layers and g is not None and len(g):
+            keep = np.zeros(len(g), bool)
+            roles = {}
+            for seg, role in layers.items():
+                if role not in ("mirror", "prescribed"):
+                    raise InputError(f"layer role for {seg!r} must be 'mirror' or 'prescribed'")
+                sel = g.tag == pset.boundary_names.index(seg)
+                if not sel.any():
+                    raise InputError(f"the particle set has no boundary layers on {seg!r}")
+                keep |= sel
+                roles[seg] = sel
+            gi = np.flatnonzero(keep)
+            pts = np.concatenate([pts, g.points[gi]])
+            vol = np.concatenate([vol, g.volumes[gi]])
+            h = np.concatenate([h, g.h[gi]])
+            region = np.concatenate([region, region[g.link[gi]]])
+            for name in boundaries:
+                boundaries[name] = np.concatenate([boundaries[name], np.zeros(len(gi), bool)])
+            mirror = np.full(len(pts), -1, np.int64)
+            for seg, sel in roles.items():
+                in_new = np.isin(gi, np.flatnonzero(sel))
+                if layers[seg] == "mirror":
+                    mirror[n + np.flatnonzero(in_new)] = g.link[gi[in_new]]
+                else:
+                    mask = np.zeros(len(pts), bool)
+                    mask[n + np.flatnonzero(in_new)] = True
+                    boundaries[f"{seg}_layers"] = mask
+        cut = None
+        if interfaces is not None and getattr(interfaces, "interfaces", None):
+            cut = interfaces.pair_crosses_interface
+        return cls(points=pts, volumes=vol, h=h, region=region, boundaries=boundaries,
+                   mirror=mirror, interfaces=cut,
+                   region_names=dict(enumerate(pset.region_names)), **kw)
+
+    @property
+    def dim(self) -> int:
+        return self.points.shape[1]
+
+    @property
+    def z(self) -> np.ndarray:
+        """Elevation: the last coordinate."""
+        return self.points[:, -1]
+
+    def set_material(self, region: int | str, material: Material):
+        """Assign a material to a region id, or to a region name of ``region_names``."""
+        if isinstance(region, str):
+            ids = [k for k, v in self.region_names.items() if v == region]
+            if not ids:
+                raise InputError(f"unknown region {region!r}; regions: "
+                                 f"{', '.join(map(str, self.region_names.values())) or 'none'}")
+            region = ids[0]
+        self.materials[int(region)] = material
+
+    def add_condition(self, boundary: str, condition, **params):
+        """Add a boundary condition: an object, or a registered name with its parameters."""
+        if isinstance(condition, str):
+            if condition not in BOUNDARY_CONDITIONS:
+                raise InputError(f"unknown boundary condition {condition!r}; valid: "
+                                 f"{', '.join(BOUNDARY_CONDITIONS)}")
+            condition = BOUNDARY_CONDITIONS[condition](**params)
+        self.conditions.append((boundary, condition))
+
+    def validate(self):
+        """Check everything before any stepping starts; raise :class:`InputError`."""
+        n = len(self.points)
+        for rid in np.unique(self.region):
+            if int(rid) not in self.materials:
+                raise InputError(f"region {int(rid)} "
+                                 f"({self.region_names.get(int(rid), 'unnamed')}) has no material")
+        if not self.materials:
+            raise InputError("the scene has no material")
+        units = {m.time_unit for m in self.materials.values()}
+        if len(units) != 1:
+            raise InputError(f"materials use different permeability units: {sorted(units)}")
+        for m in self.materials.values():
+            if m.dim != self.dim:
+                raise InputError(f"material {m.name!r} is {m.dim}D but the scene is {self.dim}D")
+        for name, mask in self.boundaries.items():
+            mask = np.asarray(mask, bool)
+            if mask.shape != (n,):
+                raise InputError(f"boundary {name!r}: mask must have shape ({n},)")
+            if not mask.any():
+                raise InputError(f"boundary {name!r} selects no particles")
+        if len(self.boundaries) > 31:
+            raise InputError("at most 31 named boundaries")
+        for bname, cond in self.conditions:
+            if bname not in self.boundaries:
+                raise InputError(f"condition {cond.kind!r} on unknown boundary {bname!r}; "
+                                 f"boundaries: {', '.join(sorted(self.boundaries)) or 'none'}")
+            if getattr(type(cond), "kind", None) not in BOUNDARY_CONDITIONS:
+                raise InputError(f"unknown boundary condition {cond!r}; valid: "
+                                 f"{', '.join(BOUNDARY_CONDITIONS)}")
+        if self.mirror is not None:
+            if self.mirror.shape != (n,) or self.mirror.max() >= n:
+                raise InputError("mirror must be an (N,) array of particle indices or -1")
+            linked = self.mirror[self.mirror >= 0]
+            if np.any(self.mirror[linked] >= 0):
+                raise InputError("a mirror particle must link to a soil particle, not another "
+                                 "mirror particle")
+        if self.initial is None:
+            raise InputError("the scene has no initial condition (initial=...)")
+        if self.output_times is None or len(self.output_times) == 0:
+            raise InputError("the scene has no output times")
+        t = np.asarray(self.output_times, float)
+        if np.any(np.diff(t) <= 0) or t[0] < 0:
+            raise InputError(f"output times must be non-negative and increasing, got {t}")
+        for pname, pt in self.probes.items():
+            pt = np.asarray(pt, float)
+            if pt.shape != (self.dim,):
+                raise InputError(f"probe {pname!r} must be a point of dimension {self.dim}")
+            d = np.linalg.norm(self.points - pt, axis=1).min()
+            if d > 2 * self.h.max():
+                raise InputError(f"probe {pname!r} at {pt.tolist()} selects no particle "
+                                 f"(nearest is {d:.3g} away)")
+
+    @property
+    def time_unit(self) -> str:
+        return next(iter(self.materials.values())).time_unit
+

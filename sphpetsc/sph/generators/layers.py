@@ -1,0 +1,95 @@
+"""Boundary-particle layers outside chosen boundary segments (eq. 74, Section 4a)."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ...errors import InputError
+from ...scene.geometry import Domain, _lines
+from .base import _positive_int
+from .particleset import GhostParticles, ParticleSet
+
+logger = logging.getLogger(__name__)
+
+
+# ============================================================================================
+# boundary layers
+# ============================================================================================
+def add_boundary_layers(
+    pset: ParticleSet,
+    domain: Domain,
+    names: Sequence[str],
+    *,
+    n_layers: int = 3,
+    spacing: float | Mapping[str, float] | None = None,
+) -> ParticleSet:
+    """A copy of ``pset`` with layers of boundary particles outside the named segments.
+
+    Layer k (1..n_layers) lies on the curve at distance (k − 1/2)·dx outside the segment
+    (shapely's parallel offset, round joins at convex corners), sampled every ≈dx; points
+    closer than (k − 1/2)·dx to another part of the domain are dropped. Three layers cover
+    the 2h support of the cubic spline with h = 1.3 dx. Each boundary particle is linked to
+    its nearest real particle (the particle k of eq. (74)) and takes that particle's h.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Boundary segment names of ``domain``.
+    n_layers : int
+    spacing : float or mapping name → float, optional
+        Layer spacing dx; by default the median √V of the real particles tagged with the
+        segment (of all particles if none is tagged).
+    """
+    if isinstance(names, str):
+        names = [names]
+    if not names:
+        raise InputError("add_boundary_layers: no boundary segment named")
+    n_layers = _positive_int(n_layers, "add_boundary_layers: n_layers")
+    tree = cKDTree(pset.points)
+    pts, vol, layer, tag = [], [], [], []
+    for name in names:
+        seg = domain.boundary(name)
+        if isinstance(spacing, Mapping) and name in spacing:
+            dx = float(spacing[name])
+        elif spacing is not None and not isinstance(spacing, Mapping):
+            dx = float(spacing)
+        else:
+            on = pset.tagged(name) if name in pset.boundary_names else np.zeros(0, int)
+            dx = float(np.median(np.sqrt(pset.volumes[on] if len(on) else pset.volumes)))
+        if not dx > 0:
+            raise InputError(f"add_boundary_layers: spacing for {name!r} must be positive")
+        for k in range(1, n_layers + 1):
+            offset = (k - 0.5) * dx
+            for line in seg.lines:
+                curve = line.parallel_offset(offset, "right", join_style=1, resolution=16)
+                for piece in _lines(curve):
+                    m = max(1, int(round(piece.length / dx)))
+                    s = (np.arange(m) + 0.5) * piece.length / m
+                    p = np.array([piece.interpolate(si).coords[0] for si in s])
+                    p = p[domain.distance_to_boundary(p) >= offset * (1 - 1e-9)]
+                    p = p[~domain.contains(p)]
+                    pts.append(p)
+                    vol.append(np.full(len(p), dx * dx))
+                    layer.append(np.full(len(p), k))
+                    tag.append(np.full(len(p), domain.boundary_names.index(name)))
+    gp = np.concatenate(pts)
+    _, link = tree.query(gp)
+    ghosts = GhostParticles(points=gp, volumes=np.concatenate(vol), h=pset.h[link],
+                            layer=np.concatenate(layer).astype(np.int32),
+                            link=link.astype(np.int64),
+                            tag=np.concatenate(tag).astype(np.int32))
+    if pset.ghosts is not None:
+        old = pset.ghosts
+        ghosts = GhostParticles(*(np.concatenate([getattr(old, f), getattr(ghosts, f)])
+                                  for f in ("points", "volumes", "h", "layer", "link", "tag")))
+    params = dict(pset.params)
+    params["boundary_layers"] = sorted(set(params.get("boundary_layers", [])) | set(names))
+    logger.info("boundary layers: %d particles outside %s", len(gp), ", ".join(names))
+    return replace(pset, ghosts=ghosts, params=params)
+
+
