@@ -9,10 +9,12 @@ Run::
     python -m sphpetsc cases/evaporation_1d.py -o out/evaporation_1d [--dx 0.02] [--t-end 5]
 """
 
-from sphpetsc.scene.examples import example1_column
+from sphpetsc.app.params import Param, parameters
+from sphpetsc.scene.examples import EXAMPLE1_PARAMETERS, example1_column
 from sphpetsc.time import make_solver
 
 
+@parameters(**EXAMPLE1_PARAMETERS, q=Param("m/day", "flux at the top (< 0 evaporation)"))
 def setup(dx: float = 0.02, t_end: float = 5.0, n_out: int = 10, q: float = -0.002,
           scheme: str = "lian2021"):
     """Evaporation q (m/day, negative) at the top; dx particle spacing (m); t_end in days."""

@@ -24,8 +24,9 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from hard_common import ALL, run, table1_material  # noqa: E402
+from hard_common import ALL, run, table1_material, hard_parameters  # noqa: E402
 
+from sphpetsc.scene.geometry import Domain  # noqa: E402
 from sphpetsc.scene.materials import permeability_tensor  # noqa: E402
 from sphpetsc.scene import PrescribedHead, Scene, constant  # noqa: E402
 from sphpetsc.time import make_solver  # noqa: E402
@@ -48,6 +49,7 @@ def scene(*, dx=0.05, t_end=0.1, n_out=2, **_):
     pts = np.column_stack([X.ravel(), Z.ravel()])
     inside = np.all((pts > 0) & (pts < 1), axis=1)
     sc = Scene(points=pts, volumes=dx * dx, h=1.3 * dx, name="hard_anisotropy",
+               domain=Domain.rectangle(0.0, 0.0, 1.0, 1.0),
                boundaries={"layers": ~inside}, initial=constant(-1.0),
                output_times=np.linspace(0, t_end, n_out + 1)[1:])
     # ---- Soil ---------------------------------------------------------------------------------
@@ -58,6 +60,7 @@ def scene(*, dx=0.05, t_end=0.1, n_out=2, **_):
     return sc
 
 
+@hard_parameters()
 def setup(integrator="implicit", method="newton", dt0=1e-4, dt_max=None, cfl=0.1,
           dx=0.05, t_end=0.1, n_out=2, **_):
     # ---- Solver ---------------------------------------------------------------------------------

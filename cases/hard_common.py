@@ -25,6 +25,8 @@ from contextlib import contextmanager
 import numpy as np
 from petsc4py import PETSc
 
+from sphpetsc.app.params import Param, parameters
+from sphpetsc.scene.geometry import Interval
 from sphpetsc.scene.materials import Material, skeleton_bulk_modulus, storage_coefficient
 from sphpetsc.scene import Scene
 from sphpetsc.scene.soils import from_name
@@ -48,6 +50,33 @@ C_TABLE1 = storage_coefficient(2.0e6, skeleton_bulk_modulus(300.0, 1.0 / 3.0), P
 C_WATER = storage_coefficient(2.0e6, np.inf, POROSITY)
 
 
+#: case parameters shared by the hard cases (their setup() checks them on every call)
+HARD_PARAMS = dict(
+    integrator=Param("", "time integrator", choices=("explicit", "implicit")),
+    method=Param("", "implicit nonlinear method", choices=("picard", "modified-picard", "newton")),
+    dt0=Param("day", "first implicit step", gt=0, optional=True),
+    dt_max=Param("day", "largest implicit step", gt=0, optional=True),
+    cfl=Param("", "explicit C_CFL of eq. (66)", gt=0, lt=0.5),
+    dx=Param("m", "particle spacing", gt=0, le=0.25),
+    t_end=Param("day", "simulated time", gt=0),
+    n_out=Param("", "output times after t = 0", ge=1, integer=True),
+    length=Param("m", "column length", gt=0),
+    seed=Param("", "random seed", ge=0, integer=True),
+)
+
+
+def hard_parameters(**extra):
+    """@parameters with :data:`HARD_PARAMS` plus the case's own, for the arguments it has."""
+    import inspect
+
+    def deco(setup):
+        names = inspect.signature(setup).parameters
+        specs = {k: v for k, v in {**HARD_PARAMS, **extra}.items() if k in names}
+        return parameters(**specs)(setup)
+
+    return deco
+
+
 def table1_soil(example: str = "ex4", **override):
     return from_name("van_genuchten_mualem", **{**TABLE1[example], **override})
 
@@ -69,6 +98,7 @@ def column_scene(*, length: float, dx: float, material: Material, initial, outpu
     z = dx * np.arange(-layers, n + (layers if top_layers else 0) + 1)
     eps = 1e-9 * dx
     sc = Scene(points=z[:, None], volumes=dx, h=1.3 * dx, name=name,
+               domain=Interval(0.0, length),
                boundaries={"bottom_layers": z < -eps,
                            **({"top_layers": z > length + eps} if top_layers else {}),
                            "bottom": np.abs(z) < eps, "top": np.abs(z - length) < eps,

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from hard_common import IMPLICIT, table1_material  # noqa: E402
+from hard_common import IMPLICIT, table1_material, hard_parameters  # noqa: E402
 
 from sphpetsc.sph.generators import generate  # noqa: E402
 from sphpetsc.scene.geometry import Domain  # noqa: E402
@@ -76,7 +76,8 @@ def scene(*, n_core=200, n_shell=500, t_end=20.0, n_out=1, seed=0, **_):
     pset = particles(n_core, n_shell, seed)
     sc = Scene.from_particles(pset, initial=equilibrium(H_DOWN),
                               output_times=np.linspace(0, t_end, n_out + 1)[1:],
-                              name="hard_contrast_dam")
+                              name="hard_contrast_dam",
+                              domain=Domain.rectangle(0.0, 0.0, L, HEIGHT))
     # keep the masks disjoint: the pool wins over the face at the corner particle
     sc.boundaries["downstream_face"] &= ~sc.boundaries["downstream_pool"]
     # ---- Soil ---------------------------------------------------------------------------------
@@ -91,6 +92,7 @@ def scene(*, n_core=200, n_shell=500, t_end=20.0, n_out=1, seed=0, **_):
     return sc
 
 
+@hard_parameters()
 def setup(integrator="implicit", method="newton", dt0=1e-2, dt_max=None, cfl=0.1,
           n_core=800, n_shell=2000, t_end=40.0, n_out=2, seed=0, **_):
     # ---- Solver ---------------------------------------------------------------------------------

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from hard_common import ALL, column_scene, run, table1_material  # noqa: E402
+from hard_common import ALL, column_scene, run, table1_material, hard_parameters  # noqa: E402
 
 from sphpetsc.scene import PrescribedHead, constant  # noqa: E402
 from sphpetsc.time import make_solver  # noqa: E402
@@ -50,6 +50,7 @@ def scene(*, dx=0.02, length=1.0, t_end=0.2, n_out=4, g_l=0.0, **_):
     return sc
 
 
+@hard_parameters()
 def setup(integrator="implicit", method="modified-picard", dt0=None, dt_max=None, cfl=0.1,
           dx=0.02, length=1.0, t_end=0.1, n_out=2, g_l=0.0, **_):
     # ---- Solver -------------------------------------------------------------------------------

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from hard_common import ALL, column_scene, run, table1_material  # noqa: E402
+from hard_common import ALL, column_scene, run, table1_material, hard_parameters  # noqa: E402
 
 from sphpetsc.scene import PrescribedHead, equilibrium  # noqa: E402
 from sphpetsc.time import make_solver  # noqa: E402
@@ -48,6 +48,7 @@ def scene(*, dx=0.02, length=1.0, t_end=1.0, n_out=2, **_):
     return sc
 
 
+@hard_parameters()
 def setup(integrator="implicit", method="newton", dt0=1e-5, dt_max=None, cfl=0.1,
           dx=0.01, length=1.0, t_end=1.0, n_out=2, **_):
     # ---- Solver ---------------------------------------------------------------------------------

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from hard_common import ALL, column_scene, run, table1_material  # noqa: E402
+from hard_common import ALL, column_scene, run, table1_material, hard_parameters  # noqa: E402
 
 from sphpetsc.sph.generators import generate  # noqa: E402
 from sphpetsc.scene.geometry import Domain  # noqa: E402
@@ -57,7 +57,8 @@ def scene(*, n=300, t_end=0.1, n_out=1, seed=0, **_):
     pset = particles(n, seed)
     sc = Scene.from_particles(pset, initial=equilibrium(0.0),
                               output_times=np.linspace(0, t_end, n_out + 1)[1:],
-                              name="hard_random_particles")
+                              name="hard_random_particles",
+                              domain=Domain.rectangle(0.0, 0.0, WIDTH, HEIGHT))
     sc.boundaries["top"] &= ~sc.boundaries["bottom"]
     # ---- Soil ---------------------------------------------------------------------------------
     sc.set_material(0, table1_material("ex23", dim=2))
@@ -67,6 +68,7 @@ def scene(*, n=300, t_end=0.1, n_out=1, seed=0, **_):
     return sc
 
 
+@hard_parameters()
 def setup(integrator="implicit", method="newton", dt0=1e-4, dt_max=None, cfl=0.1,
           n=1000, t_end=0.2, n_out=2, seed=0, **_):
     # ---- Solver ---------------------------------------------------------------------------------

@@ -27,7 +27,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from hard_common import (  # noqa: E402
-    IMPLICIT, C_TABLE1, C_WATER, column_scene, table1_material)
+    C_TABLE1, C_WATER, IMPLICIT, column_scene, hard_parameters, table1_material)
 
 from sphpetsc.scene import PrescribedHead, SeepageFace, equilibrium  # noqa: E402
 from sphpetsc.time import make_solver  # noqa: E402
@@ -63,6 +63,7 @@ def scene(*, dx=0.02, length=1.0, t_end=3.0, n_out=6, storage="table1", **_):
     return sc
 
 
+@hard_parameters()
 def setup(integrator="implicit", method="modified-picard", dt0=1e-4, dt_max=None, cfl=0.1,
           dx=0.02, length=1.0, t_end=3.0, n_out=3, storage="table1", **_):
     # ---- Solver ---------------------------------------------------------------------------------

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from hard_common import ALL, run, table1_material  # noqa: E402
+from hard_common import ALL, run, table1_material, hard_parameters  # noqa: E402
 
 from sphpetsc.sph.generators import generate  # noqa: E402
 from sphpetsc.scene.geometry import Domain  # noqa: E402
@@ -58,7 +58,7 @@ def scene(*, dx=0.05, period=1.0, t_end=4.0, n_out=16, **_):
     pset = generate("lattice", domain, spacing=dx)
     sc = Scene.from_particles(pset, initial=equilibrium(H_LOW),
                               output_times=np.linspace(0, t_end, n_out + 1)[1:],
-                              name="hard_seepage_switch")
+                              name="hard_seepage_switch", domain=domain)
     z = sc.points[:, 1]
     right = sc.boundaries["right"]
     sc.boundaries = {"upstream": sc.boundaries["left"],
@@ -72,6 +72,7 @@ def scene(*, dx=0.05, period=1.0, t_end=4.0, n_out=16, **_):
     return sc
 
 
+@hard_parameters()
 def setup(integrator="implicit", method="newton", dt0=1e-3, dt_max=None, cfl=0.1,
           dx=0.1, period=1.0, t_end=2.0, n_out=8, **_):
     # ---- Solver ---------------------------------------------------------------------------------

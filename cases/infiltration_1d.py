@@ -13,10 +13,12 @@ Run::
          -snes_monitor -ksp_type cg -pc_type gamg]
 """
 
-from sphpetsc.scene.examples import example1_column
+from sphpetsc.app.params import Param, parameters
+from sphpetsc.scene.examples import EXAMPLE1_PARAMETERS, example1_column
 from sphpetsc.time import make_solver
 
 
+@parameters(**EXAMPLE1_PARAMETERS, q=Param("m/day", "flux at the top (> 0 infiltration)"))
 def setup(dx: float = 0.02, t_end: float = 5.0, n_out: int = 10, q: float = 0.1,
           scheme: str = "lian2021"):
     """Infiltration q (m/day) into the column; dx particle spacing (m); t_end in days."""

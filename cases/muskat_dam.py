@@ -31,7 +31,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from sphpetsc.app.params import Param, parameters
 from sphpetsc.sph.generators import ParticleSet, generate
+from sphpetsc.sph.operators import SECOND_DERIVATIVE_SCHEMES
 from sphpetsc.scene.geometry import Domain
 from sphpetsc.scene.materials import Material, skeleton_bulk_modulus, storage_coefficient
 from sphpetsc.scene import PrescribedHead, Scene, SeepageFace
@@ -116,7 +118,8 @@ def muskat_scene(*, particles: str = "lattice", dx: float = 0.06, h2: float = 0.
     scene = Scene(points=pset.points, volumes=pset.volumes, h=pset.h, name=name,
                   boundaries=muskat_boundaries(pset, h2),
                   initial=lambda x: trial_phreatic_line(x[:, 0], h2) - x[:, 1],
-                  output_times=np.linspace(0.0, t_end, n_out + 1)[1:])
+                  output_times=np.linspace(0.0, t_end, n_out + 1)[1:],
+                  domain=Domain.rectangle(0.0, 0.0, LENGTH, H1))
     scene.set_material(0, material)
     # ---- Boundary conditions --------------------------------------------------------------------
     scene.add_condition("upstream", PrescribedHead(H=H1))
@@ -126,6 +129,16 @@ def muskat_scene(*, particles: str = "lattice", dx: float = 0.06, h2: float = 0.
     return scene
 
 
+@parameters(
+    particles=Param("", "particle set", choices=("lattice", "voronoi")),
+    dx=Param("m", "particle spacing", gt=0, le=0.4, valid="0 < dx <= 0.4 (4 particles or more "
+             "across the 1.62 m dam)"),
+    h2=Param("m", "tail-water level", gt=0, lt=H1),
+    t_end=Param("day", "simulated time", gt=0),
+    out_every=Param("day", "interval between outputs", gt=0),
+    seed=Param("", "random seed of the Voronoi set", ge=0, integer=True),
+    scheme=Param("", "second-derivative scheme of eq. (57)", choices=SECOND_DERIVATIVE_SCHEMES),
+)
 def setup(particles: str = "lattice", dx: float = 0.06, h2: float = 0.48, t_end: float = 3.0,
           out_every: float = 0.05, seed: int = 0, scheme: str = "lian2021"):
     """``particles`` lattice|voronoi, spacing ``dx`` (m), tail water ``h2`` (m), ``t_end`` and

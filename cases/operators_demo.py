@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
+from sphpetsc.app.params import Param, parameters
 from sphpetsc.sph import operators as ops
 from sphpetsc.sph.assembly import SPHOperators
 from sphpetsc.sph.particles import DistributedParticles, lattice_slice
@@ -29,7 +30,7 @@ class OperatorDemo:
     def __init__(self, n: int, jitter: float, kernel: str):
         self.n, self.jitter, self.kernel = n, jitter, kernel
 
-    def run(self, outdir):
+    def run(self, outdir, **_):
         comm = MPI.COMM_WORLD
         # ---- Particles ------------------------------------------------------------------
         dx = 1.0 / self.n
@@ -76,6 +77,11 @@ class OperatorDemo:
         comm.Barrier()
 
 
+@parameters(
+    n=Param("", "particles per direction in the unit square", ge=8, integer=True),
+    jitter=Param("", "random displacement, in units of dx", ge=0, lt=0.5),
+    kernel=Param("", "SPH kernel", choices=("cubic", "wendland")),
+)
 def setup(n: int = 100, jitter: float = 0.2, kernel: str = "cubic"):
     """n particles per direction in the unit square, jitter in units of dx."""
     return OperatorDemo(n, jitter, kernel)

@@ -38,7 +38,8 @@ def test_case_options_parsed_apart_from_petsc_options(tmp_path):
 def test_bad_case_file_and_bad_value():
     assert run(["no_such_case.py"]).returncode != 0
     p = run([DEMO, "--kernel", "gaussian", "--n", "10"])
-    assert p.returncode != 0 and "valid kernels" in p.stderr
+    assert p.returncode == 2 and "valid values are cubic | wendland" in p.stderr
+    assert "Traceback" not in p.stderr
 
 
 @pytest.mark.mpi

@@ -17,6 +17,7 @@ import pytest
 from mpi4py import MPI
 
 from sphpetsc import io
+from sphpetsc.io.blocks import block_starts
 
 SCRIPT = Path(__file__).parent / "mpi_scripts" / "io_write.py"
 _spec = importlib.util.spec_from_file_location("io_write", SCRIPT)
@@ -346,11 +347,20 @@ def test_three_ranks_match_one_rank(
     mpiexec(3, tmp_path, *(["--empty-rank"] if empty_rank else []))
     case = io_write.make_case()
     serial, parallel = io.load(one_rank_output), io.load(tmp_path)
-    with h5py.File(tmp_path / io.HDF5_NAME, "r") as f:
-        file_gid = f["particles/gid"][...]
-        offsets = f["slab_offsets"][...]
-    assert not np.array_equal(file_gid, np.arange(file_gid.size))  # really in rank order
-    assert (np.diff(offsets) == 0).any() == empty_rank and offsets[-1] == file_gid.size
+    with h5py.File(tmp_path / io.HDF5_NAME, "r") as f3, \
+            h5py.File(one_rank_output / io.HDF5_NAME, "r") as f1:
+        file_gid = f3["particles/gid"][...]
+        offsets = f3["slab_offsets"][...]
+        # format 2: rows in global-id order whatever the rank count, one block per rank
+        assert np.array_equal(file_gid, np.arange(file_gid.size))
+        assert np.array_equal(offsets, block_starts(file_gid.size, 3))
+        # the 3-rank file holds the same bytes as the 1-rank one, dataset by dataset
+        for name in f1["particles"]:
+            assert np.array_equal(f1["particles"][name][...], f3["particles"][name][...]), name
+        for step in f1["steps"]:
+            for name in f1["steps"][step]:
+                a, b = f1["steps"][step][name][...], f3["steps"][step][name][...]
+                assert a.dtype == b.dtype and np.array_equal(a, b), (step, name)
     for out in (serial, parallel):
         assert np.array_equal(out.times, io_write.TIMES)
         assert np.array_equal(out.points, case["points"])

@@ -40,7 +40,7 @@ def test_infiltration_matches_srivastava_yeh_and_beats_eq39(tmp_path):
     assert e39[-1] > 2 * e57[-1]
     assert s57["water_balance_error"] < 2e-3  # measured 7e-4
     assert "retention" in s57["active_effects"] and "flux:top" in s57["active_effects"]
-    assert s57["time_unit"] == "day" and np.allclose(r57.times, [0.2, 0.4, 0.6, 0.8, 1.0])
+    assert s57["time_unit"] == "day" and np.allclose(r57.times, [0.0, 0.2, 0.4, 0.6, 0.8, 1.0])
 
 
 def test_literal_eq72_surface_loses_water(tmp_path):
@@ -80,10 +80,11 @@ def test_adding_an_effect_changes_results_only_where_it_should(tmp_path):
     more = example1_column(q=0.1, dx=0.05, t_end=0.3, n_out=1)
     more.boundaries["mid"] = np.abs(more.z - 1.5) < 0.01
     more.add_condition("mid", Spring(H_max=10.0))  # never active: heads stay below 10 m
-    more.add_condition("top", SeepageFace())  # never active: infiltration keeps h < 0
+    more.boundaries["upper"] = np.abs(more.z - 2.5) < 0.01
+    more.add_condition("upper", SeepageFace())  # never active: infiltration keeps h < 0
     b = ExplicitSolver(more)
     b.run(None)
-    assert "spring:mid" in b.effects and "seepage_face:top" in b.effects
+    assert "spring:mid" in b.effects and "seepage_face:upper" in b.effects
     np.testing.assert_array_equal(a.h_final, b.h_final)
     low = example1_column(q=0.1, dx=0.05, t_end=0.3, n_out=1)
     low.boundaries["mid"] = np.abs(low.z - 1.5) < 0.01
@@ -126,7 +127,9 @@ def test_condition_on_unknown_boundary_is_refused():
 
 def test_non_finite_head_stops_with_step_time_and_particle(tmp_path):
     scene = example1_column(q=0.1, dx=0.05, t_end=0.2, n_out=4)
-    sim = ExplicitSolver(scene, cfl=50.0)  # far beyond eq. (66): blows up
+    sim = ExplicitSolver(scene)
+    stable = sim.pb.stable_dt
+    sim.pb.stable_dt = lambda h, cfl: 500 * stable(h, cfl)  # far beyond eq. (66): blows up
     with pytest.raises(SolverError, match=r"non-finite pressure head at step \d+, t = .* "
                                           r"particle \d+"):
         sim.run(tmp_path / "blowup")

@@ -6,16 +6,16 @@ The layout is documented in ``docs/output.md``; the reader :func:`load` is a pub
 scripts outside the project.
 
 Writing works on 1..N MPI ranks without gathering particles on one rank: every rank passes the
-particles it owns, with their global ids, and writes them as a contiguous slab of each dataset at
-the offset given by an exclusive scan of the local counts ("rank order"). The reader puts the rows
-back into global-id order.
+particles it owns, with their global ids; one exchange puts them into contiguous global-id blocks
+and each rank writes its block (:mod:`sphpetsc.io.blocks`). Files are in global-id order whatever
+the number of ranks that wrote them, which is what lets a run restart on another rank count.
 
 Notes
 -----
 Debian's h5py is serial, so by default the ranks take turns: a token goes from rank 0 to rank
-``size - 1``; the holder opens the file in append mode, writes its slab and closes it. Rank 0 first
+``size - 1``; the holder opens the file in append mode, writes its block and closes it. Rank 0 first
 creates the datasets of the step, and the last rank commits it by appending its time to ``/times``.
-A step is therefore visible to the reader only once every slab is on disk, and between two writes
+A step is therefore visible to the reader only once every block is on disk, and between two writes
 the file is closed and valid, so a run that dies keeps its last good output. If h5py was built
 with MPI (``h5py.get_config().mpi``), the same layout is written collectively with
 ``driver="mpio"``. Per-(step, field) datasets rather than one ``(T, N)`` array per field keep the
@@ -49,7 +49,12 @@ SUMMARY_NAME = "summary.json"
 """Name of the run summary, written by :meth:`RunWriter.close`."""
 
 FORMAT_NAME = "sphpetsc-run"
-FORMAT_VERSION = 1
+#: 2: rows in global-id order (1: rank order with a gid permutation), units, restart data
+FORMAT_VERSION = 2
+#: per-step group holding what a restart needs (solver state attribute, per-particle arrays)
+RESTART_GROUP = "_restart"
+#: root group of the checkpoint written when a run is interrupted between output times
+INTERRUPT_GROUP = "interrupt"
 
 _NAME_PATTERN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 # /particles datasets the writer owns; extra static arrays may not use these names

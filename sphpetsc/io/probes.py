@@ -14,7 +14,8 @@ from numpy.typing import ArrayLike
 
 from .common import _agree, _as_mpi4py, _run_checked
 
-__all__ = ["ProbeLocation", "ProbeWriter", "locate_probes", "nearest_values", "read_probes"]
+__all__ = ["ProbeLocation", "ProbeWriter", "locate_probes", "nearest_values", "read_probes",
+           "probe_header"]
 
 @dataclass(frozen=True)
 class ProbeLocation:
@@ -202,6 +203,10 @@ class ProbeWriter:
         *,
         points: ArrayLike,
         gid: ArrayLike,
+        quantity: str | None = None,
+        unit: str = "",
+        time_unit: str | None = None,
+        resume_after: float | None = None,
     ) -> None:
         self.comm = _as_mpi4py(comm)
         self.path = Path(path)
@@ -216,9 +221,19 @@ class ProbeWriter:
         _agree(self.comm, problem)
         self.location = locate_probes(self.comm, points, gid, probe_points)
 
+        self.header = probe_header(self.names, np.atleast_2d(probe_points), quantity=quantity,
+                                   unit=unit, time_unit=time_unit)
+
         def start() -> None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self.path.write_text(",".join(("time", *self.names)) + "\n", encoding="utf-8")
+            if resume_after is not None and self.path.is_file():
+                # a restart: keep the rows up to the restart time, drop any later ones
+                lines = self.path.read_text(encoding="utf-8").splitlines()
+                keep = [ln for ln in lines[1:]
+                        if ln and float(ln.split(",", 1)[0]) <= resume_after * (1 + 1e-12)]
+                self.path.write_text("\n".join([lines[0], *keep]) + "\n", encoding="utf-8")
+                return
+            self.path.write_text(",".join(self.header) + "\n", encoding="utf-8")
 
         _agree(self.comm, _run_checked(start) if self.comm.rank == 0 else None, OSError)
 
@@ -250,17 +265,44 @@ class ProbeWriter:
         return probe_values
 
 
+def probe_header(names: Sequence[str], points: np.ndarray, *, quantity: str | None = None,
+                 unit: str = "", time_unit: str | None = None) -> list[str]:
+    """CSV header: ``time [T]`` then ``<quantity> [unit] @ <name> (x=.. z=..)`` per probe.
+
+    Without ``quantity`` the columns are the bare names (``time,<name1>,...``).
+    """
+    if quantity is None:
+        return ["time", *names]
+    axes = ("x", "z") if points.shape[1] == 2 else (("z",) if points.shape[1] == 1
+                                                      else ("x", "y", "z"))
+    u = f" [{unit}]" if unit else ""
+    cols = [f"time [{time_unit}]" if time_unit else "time"]
+    for name, pt in zip(names, points):
+        where = " ".join(f"{a}={v:.6g}" for a, v in zip(axes, pt))
+        cols.append(f"{quantity}{u} @ {name} ({where})")
+    return cols
+
+
+def _column_key(column: str) -> str:
+    if column.startswith("time"):
+        return "time"
+    if " @ " in column:
+        return column.split(" @ ", 1)[1].split(" (", 1)[0]
+    return column
+
+
 def read_probes(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
     """Read a probe CSV written by :class:`ProbeWriter`.
 
     Returns
     -------
     dict
-        ``"time"`` and each probe name -> (rows,) float64 array.
+        ``"time"`` and each probe name -> (rows,) float64 array (the keys are the probe
+        names also when the header carries the quantity, unit and location).
     """
     with Path(path).open(newline="", encoding="utf-8") as stream:
         rows = list(csv.reader(stream))
     header, data = rows[0], np.array(rows[1:], dtype=np.float64).reshape(-1, len(rows[0]))
-    return {name: data[:, column] for column, name in enumerate(header)}
+    return {_column_key(name): data[:, column] for column, name in enumerate(header)}
 
 

@@ -12,7 +12,8 @@ import h5py
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .common import FORMAT_NAME, FORMAT_VERSION, HDF5_NAME, SUMMARY_NAME
+from .common import (FORMAT_NAME, FORMAT_VERSION, HDF5_NAME, INTERRUPT_GROUP, RESTART_GROUP,
+                     SUMMARY_NAME)
 
 __all__ = ["RunOutput", "load", "write_vtu"]
 
@@ -66,9 +67,17 @@ class RunOutput:
                     f"this sphpetsc reads up to {FORMAT_VERSION}"
                 )
             gid = f["particles/gid"][...]
-            self._order = np.argsort(gid, kind="stable")
-            if not np.array_equal(gid[self._order], np.arange(gid.size)):
-                raise ValueError(f"{self._h5_path}: /particles/gid is not a permutation of 0..N-1")
+            if f.attrs.get("row_order") == "gid":  # format 2: rows are in gid order
+                self._order = slice(None)
+                if not np.array_equal(gid, np.arange(gid.size)):
+                    raise ValueError(f"{self._h5_path}: rows are not in global-id order")
+            else:  # format 1: rank order, sorted here
+                self._order = np.argsort(gid, kind="stable")
+                if not np.array_equal(gid[self._order], np.arange(gid.size)):
+                    raise ValueError(
+                        f"{self._h5_path}: /particles/gid is not a permutation of 0..N-1")
+            self.run_info = json.loads(f.attrs.get("run_info", "{}"))
+            self.format_version = int(f.attrs["format_version"])
             self.time_unit = str(f.attrs["time_unit"])
             self.region_names = {
                 int(k): v for k, v in json.loads(f.attrs.get("region_names", "{}")).items()
@@ -80,17 +89,31 @@ class RunOutput:
                 if name not in hidden
             }
             self.times = f["times"][...]
-            self._step_fields = [tuple(f[f"steps/{i:06d}"]) for i in range(self.times.size)]
+            self._step_fields = [tuple(n for n in f[f"steps/{i:06d}"] if n != RESTART_GROUP)
+                                 for i in range(self.times.size)]
+            self._units = {}
+            for i in range(self.times.size):
+                for n, ds in f[f"steps/{i:06d}"].items():
+                    if n != RESTART_GROUP and "unit" in ds.attrs:
+                        self._units.setdefault(n, str(ds.attrs["unit"]))
+            self.restartable = [RESTART_GROUP in f[f"steps/{i:06d}"] for i in range(self.times.size)]
+            self.interrupt_time = None
+            g = f.get(INTERRUPT_GROUP)
+            if g is not None and bool(g.attrs.get("complete", False)):
+                self.interrupt_time = float(g.attrs["time"])
         self.points = self._static["points"]
         self.volumes = self._static["volume"]
         self.region = self._static["region"]
         self.static_names = tuple(self._static)
         self.field_names = tuple(dict.fromkeys(n for names in self._step_fields for n in names))
         summary_path = self.outdir / SUMMARY_NAME
-        self.complete = summary_path.is_file()
         self.summary: dict[str, Any] = (
-            json.loads(summary_path.read_text(encoding="utf-8")) if self.complete else {}
+            json.loads(summary_path.read_text(encoding="utf-8")) if summary_path.is_file() else {}
         )
+        #: "completed", "failed", "interrupted", or "running" (no summary yet: still running,
+        #: or killed without a chance to write one)
+        self.status = str(self.summary.get("status", "completed")) if self.summary else "running"
+        self.complete = self.status == "completed"
 
     def __repr__(self) -> str:
         state = "complete" if self.complete else "incomplete (no summary.json)"
@@ -161,6 +184,44 @@ class RunOutput:
             )
         with h5py.File(self._h5_path, "r") as f:
             return f[f"steps/{index:06d}/{name}"][...][self._order]
+
+    def unit(self, name: str) -> str:
+        """Unit of a field or static array (``"m"``, ``"m/day"``, ``"1"``; "" if unrecorded)."""
+        if name in self._units:
+            return self._units[name]
+        with h5py.File(self._h5_path, "r") as f:
+            ds = f["particles"].get(name)
+            return str(ds.attrs.get("unit", "")) if ds is not None else ""
+
+    def restart_point(self, *, prefer_interrupt: bool = True) -> tuple[float, int | None]:
+        """The latest state a run can continue from: (time, step index or None = interrupt).
+
+        Raises
+        ------
+        ValueError
+            If no output step carries restart data.
+        """
+        steps = [i for i, ok in enumerate(self.restartable) if ok]
+        last = steps[-1] if steps else None
+        if prefer_interrupt and self.interrupt_time is not None and (
+                last is None or self.interrupt_time > self.times[last]):
+            return self.interrupt_time, None
+        if last is None:
+            raise ValueError(f"{self.outdir} holds no restartable output step")
+        return float(self.times[last]), last
+
+    def restart_data(self, step: int | None, start: int = 0, stop: int | None = None
+                     ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """(solver state, per-particle arrays rows [start, stop)) of a restart point.
+
+        ``step`` is an output step index, or None for the interrupt checkpoint. Rows are in
+        global-id order (format 2 files only).
+        """
+        with h5py.File(self._h5_path, "r") as f:
+            g = f[INTERRUPT_GROUP] if step is None else f[f"steps/{step:06d}/{RESTART_GROUP}"]
+            state = json.loads(g.attrs["state"])
+            arrays = {n: ds[start:stop] for n, ds in g.items()}
+        return state, arrays
 
     def static(self, name: str) -> np.ndarray:
         """A time-independent per-particle array (``points``, ``volume``, ``region``, extras).

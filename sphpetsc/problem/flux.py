@@ -79,8 +79,9 @@ def _csr_pair_values(indptr, indices, data, g, row_all):
     """Values of a local CSR (global columns) at the pairs (g.row, row_all[g.col])."""
     n = len(indptr) - 1
     rows = np.repeat(np.arange(n), np.diff(indptr))
-    key_csr = rows.astype(np.int64) * (row_all.max() + 1) + indices
-    key_pair = g.row.astype(np.int64) * (row_all.max() + 1) + row_all[g.col]
+    base = int(row_all.max(initial=0)) + 1  # a rank may own no particles
+    key_csr = rows.astype(np.int64) * base + indices
+    key_pair = g.row.astype(np.int64) * base + row_all[g.col]
     order = np.argsort(key_csr)
     pos = np.searchsorted(key_csr[order], key_pair)
     return data[order][pos]

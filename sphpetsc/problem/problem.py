@@ -6,10 +6,14 @@ import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
+from ..app import options
 from ..errors import InputError, SolverError
-from ..scene.conditions import Flux, PrescribedHead, SeepageFace, Spring, _as_function
+from ..scene.conditions import (Flux, PrescribedHead, SeepageFace, Spring, _as_function,
+                                checked_value)
 from ..scene.scene import Scene
 from ..sph.assembly import SPHOperators
+from ..sph.kernels import KERNELS
+from ..sph.operators import SECOND_DERIVATIVE_SCHEMES
 from ..sph.particles import DistributedParticles
 from .flux import FluxTerm, HarmonicFluxTerm
 from .state import Retention, State
@@ -17,6 +21,19 @@ from .state import Retention, State
 __all__ = ["SeepageProblem"]
 
 _EV_SETUP = PETSc.Log.Event("seepage_setup")
+
+options.register("scheme", str, "lian2021", "", "second-derivative scheme of eq. (57): "
+                 "lian2021 = eq. (52), espanol-revenga = eq. (39), consistent, conservative",
+                 choices=SECOND_DERIVATIVE_SCHEMES)
+options.register("kernel", str, "cubic", "", "SPH kernel (cubic = eq. 34)",
+                 choices=tuple(sorted(KERNELS)))
+options.register("averaging", str, "arithmetic", "", "pair permeability of eq. (57)",
+                 choices=("arithmetic", "harmonic"))
+options.register("surface_weights", str, "plain", "", "weights on pairs touching the free "
+                 "surface: plain = eq. (39) both ways (conservative band), scheme = the "
+                 "paper's literal eq. (72)", choices=("plain", "scheme"))
+options.register("surface_threshold", float, 0.95, "1", "free-surface particle: D_surf below "
+                 "this (eq. 68)", valid="0 < value <= 1", check=lambda v: 0 < v <= 1)
 
 
 class SeepageProblem:
@@ -37,14 +54,11 @@ class SeepageProblem:
         if comm is None:
             comm = PETSc.COMM_WORLD.tompi4py()
         self.comm = comm if isinstance(comm, MPI.Comm) else comm.tompi4py()
-        opts = PETSc.Options("seepage_")
-        self.scheme = opts.getString("scheme", scheme)
-        self.kernel = opts.getString("kernel", kernel)
-        self.averaging = opts.getString("averaging", averaging)
-        if self.averaging not in ("arithmetic", "harmonic"):
-            raise InputError(f"unknown averaging {self.averaging!r}; valid: arithmetic, harmonic")
-        self.surface_weights = opts.getString("surface_weights", surface_weights)
-        self.surface_threshold = opts.getReal("surface_threshold", 0.95)
+        self.scheme = options.get("scheme", scheme)
+        self.kernel = options.get("kernel", kernel)
+        self.averaging = options.get("averaging", averaging)
+        self.surface_weights = options.get("surface_weights", surface_weights)
+        self.surface_threshold = options.get("surface_threshold")
         with _EV_SETUP:
             self._build()
 
@@ -54,9 +68,10 @@ class SeepageProblem:
         a, b = comm.rank * n // comm.size, (comm.rank + 1) * n // comm.size
         names = list(sc.boundaries)
         self.boundary_names = names
+        masks = {**sc.boundaries, **sc.condition_masks()}  # precedence applied
         tag = np.zeros(n, np.int32)
         for bit, name in enumerate(names):
-            tag |= np.asarray(sc.boundaries[name], bool).astype(np.int32) << bit
+            tag |= np.asarray(masks[name], bool).astype(np.int32) << bit
         self.p = p = DistributedParticles(
             comm, sc.points[a:b], sc.volumes[a:b], sc.h[a:b], region=sc.region[a:b],
             tag=tag[a:b], gid=np.arange(a, b))
@@ -75,12 +90,33 @@ class SeepageProblem:
         movable = (p.tag & fixed_bits) == 0
         if sc.mirror is not None:
             movable &= sc.mirror[p.gid] < 0
+        # mirror particles (eq. 74): copy H and k of the linked soil particle each evaluation.
+        # The link's global row joins the operators' pattern (the implicit Jacobian couples
+        # the two; the third layer of boundary particles lies 3 dx from its soil particle,
+        # beyond the 2.6 dx support).
+        self.mirror = np.zeros(p.n_local, bool)
+        self._mirror_scatter = None
+        extra = None
+        if sc.mirror is not None:
+            link = sc.mirror[p.gid]
+            self.mirror = link >= 0
+            ao = PETSc.AO().createMemoryScalable(p.gid.astype(PETSc.IntType),
+                                                 p.rows.astype(PETSc.IntType), comm=comm)
+            src_rows = ao.app2petsc(link[self.mirror].astype(PETSc.IntType))
+            ao.destroy()
+            self.mirror_link_rows = np.asarray(src_rows, dtype=np.int64)
+            extra = (np.flatnonzero(self.mirror), self.mirror_link_rows)
+            self._mirror_buf = PETSc.Vec().createSeq(int(self.mirror.sum()))
+            is_from = PETSc.IS().createGeneral(src_rows, comm=PETSc.COMM_SELF)
+            self._mirror_scatter = PETSc.Scatter().create(
+                p.global_vector(), is_from, self._mirror_buf, None)
         kw = {"keep_geometry": True} if self.averaging == "harmonic" else {}
         kw["surface_candidates"] = movable
         self.ops = SPHOperators(p, scheme=self.scheme, kernel=self.kernel,
                                 anisotropic=self.needs_off, cut=cut,
                                 surface_weights=self.surface_weights,
-                                surface_threshold=self.surface_threshold, **kw)
+                                surface_threshold=self.surface_threshold,
+                                extra_entries=extra, **kw)
         self.z = p.x[:, -1].copy()
         self.gravity_z = self.z if sc.gravity else np.zeros(p.n_local)
         # per-particle material data
@@ -95,25 +131,19 @@ class SeepageProblem:
             self.porosity[idx] = m.porosity
             self.Cl[idx] = m.storage
         self.kmax_sat = np.linalg.eigvalsh(self.ksat)[:, -1] if p.n_local else np.zeros(0)
+        #: (d, d) bool: permeability component (m, n) is non-zero somewhere in the scene. From
+        #: the materials (the same on every rank), never from the particles a rank owns, so a
+        #: rank without, e.g., the anisotropic material takes the same (collective) path
+        self.k_component_used = np.zeros((d, d), bool)
+        for m in mats.values():
+            self.k_component_used |= np.asarray(m.k_sat) != 0.0
+        #: the scene has mirror particles somewhere (eq. 74): a global decision
+        self.has_mirror = sc.mirror is not None and bool(np.any(np.asarray(sc.mirror) >= 0))
         self.retention = Retention(mats, self.region_index) if any(
             m.soil is not None for m in mats.values()) else None
         self.free_surface = self.ops.free_surface
         self.correct = p.global_vector(np.where(self.free_surface, 0.0, 1.0))
         self.flux = HarmonicFluxTerm(self) if self.averaging == "harmonic" else FluxTerm(self)
-        # mirror particles (eq. 74): copy H and k of the linked soil particle each evaluation
-        self.mirror = np.zeros(p.n_local, bool)
-        self._mirror_scatter = None
-        if sc.mirror is not None:
-            link = sc.mirror[p.gid]
-            self.mirror = link >= 0
-            ao = PETSc.AO().createBasic(p.gid.astype(PETSc.IntType), p.rows.astype(
-                PETSc.IntType), comm=comm)
-            src_rows = ao.app2petsc(link[self.mirror].astype(PETSc.IntType))
-            self.mirror_link_rows = np.asarray(src_rows, dtype=np.int64)
-            self._mirror_buf = PETSc.Vec().createSeq(int(self.mirror.sum()))
-            is_from = PETSc.IS().createGeneral(src_rows, comm=PETSc.COMM_SELF)
-            self._mirror_scatter = PETSc.Scatter().create(
-                p.global_vector(), is_from, self._mirror_buf, None)
         # boundary conditions
         self.bc = []
         for bname, cond in sc.conditions:
@@ -130,6 +160,66 @@ class SeepageProblem:
         self._H = p.global_vector()
         self._g = p.global_vector()
         self.effects = self._effects()
+        self.warnings: list[str] = []
+        self.discretisation = self._check_discretisation()
+
+    def _check_discretisation(self) -> dict:
+        """Collective checks of the particles against the scene's domain (if it has one).
+
+        * particles outside the domain must carry a prescribed head or mirror a soil particle
+          (boundary layers); any other is refused, with its id and position;
+        * the volumes of the particles in the domain against the domain's measure (the tiling
+          error; reported, and a warning above 0.1 %);
+        * particles much closer to a neighbour than their size (overlaps; reported).
+        """
+        sc, p, comm = self.scene, self.p, self.comm
+        d = p.dim
+        size = p.volume ** (1.0 / d)
+        close = self.ops.nearest < 0.25 * size
+        report = {"overlapping_particles": comm.allreduce(int(close.sum()))}
+        if report["overlapping_particles"]:
+            self.warnings.append(
+                f"{report['overlapping_particles']} particle(s) lie closer than a quarter of "
+                f"their size to a neighbour (overlapping particles)")
+        dom = sc.domain
+        if dom is None:
+            report["tiling"] = "not checked: the scene declares no domain"
+            return report
+        if p.n_local:
+            inside = np.asarray(dom.contains(p.x if d > 1 else p.x), bool)
+            away = np.asarray(dom.distance_outside(p.x), float)
+        else:
+            inside, away = np.zeros(0, bool), np.zeros(0)
+        allowed = self.fixed | self.mirror  # prescribed heads (layers) and eq. (74) mirrors
+        stray = (~inside) & (~allowed) & (away > 1e-6 * size)
+        n_stray = comm.allreduce(int(stray.sum()))
+        if n_stray:
+            mine = [(int(g), x.tolist(), float(a)) for g, x, a in
+                    zip(p.gid[stray][:3], p.x[stray][:3], away[stray][:3])]
+            first = sorted(sum(comm.allgather(mine), []))[:3]
+            where = "; ".join(f"id {g} at {np.round(x, 6).tolist()} ({a:.3g} m outside)"
+                              for g, x, a in first)
+            raise InputError(
+                f"{n_stray} particle(s) lie outside the scene's domain {dom!r} without a "
+                f"prescribed head or a mirror link (e.g. {where}); is the spacing too large "
+                f"for the domain, or a boundary layer missing its condition?")
+        v_in = comm.allreduce(float(p.volume[inside].sum()))
+        n_in = comm.allreduce(int(inside.sum()))
+        measure = float(dom.measure)
+        rel = v_in / measure - 1.0
+        report["tiling"] = {"particles_in_domain": n_in, "volume_sum": v_in,
+                            "domain_measure": measure, "relative_error": rel}
+        if n_in < 3:
+            raise InputError(f"only {n_in} particle(s) lie in the domain {dom!r}: the spacing "
+                             f"is too large for it")
+        if abs(rel) > 1e-3:
+            unit = "m" if d == 1 else f"m^{d}"
+            self.warnings.append(
+                f"the particle volumes in the domain sum to {v_in:.6g} {unit} against its "
+                f"{measure:.6g} {unit} ({100 * rel:+.2f} %): the discrete domain is "
+                f"{'larger' if rel > 0 else 'smaller'} than the real one (particles on the "
+                f"boundary carry full volumes: an O(dx) geometry error)")
+        return report
 
     def _effects(self) -> list[str]:
         sc = self.scene
@@ -155,10 +245,28 @@ class SeepageProblem:
         return eff
 
     def option_values(self) -> dict:
-        return {"-seepage_scheme": self.scheme, "-seepage_kernel": self.kernel,
-                "-seepage_averaging": self.averaging,
-                "-seepage_surface_weights": self.surface_weights,
-                "-seepage_surface_threshold": self.surface_threshold}
+        """Current values of the problem's options (name without prefix -> value)."""
+        return {"scheme": self.scheme, "kernel": self.kernel, "averaging": self.averaging,
+                "surface_weights": self.surface_weights,
+                "surface_threshold": self.surface_threshold}
+
+    def initial_head(self) -> np.ndarray:
+        """The scene's initial pressure head at the owned particles, checked (collective)."""
+        try:
+            h = np.broadcast_to(np.asarray(self.scene.initial(self.p.x), float),
+                                (self.p.n_local,)).copy()
+            problem = None
+        except Exception as exc:  # reported on every rank
+            h, problem = np.zeros(self.p.n_local), f"{type(exc).__name__}: {exc}"
+        bad = ~np.isfinite(h)
+        if problem is None and bad.any():
+            i = int(np.argmax(bad))
+            problem = (f"the initial condition gives h = {h[i]} at particle {int(self.p.gid[i])} "
+                       f"({np.round(self.p.x[i], 6).tolist()})")
+        problems = [m for m in self.comm.allgather(problem) if m]
+        if problems:
+            raise InputError(f"initial condition: {problems[0]}")
+        return h
 
     # ---- evaluation -----------------------------------------------------------------------
     def state(self, h: np.ndarray, *, derivatives: bool = False) -> State:
@@ -192,24 +300,27 @@ class SeepageProblem:
         self.flux.apply(st, self._H, out)
         return out
 
+    def _q(self, bname: str, cond: Flux, t: float) -> float:
+        return checked_value(bname, "flux", "q", float(_as_function(cond.q)(t)), t)
+
     def sources(self, t: float) -> np.ndarray:
         """Boundary flux sources q A_i / V_i (water per volume per time)."""
         src = np.zeros(self.p.n_local)
-        for _, cond, idx in self.bc:
+        for bname, cond, idx in self.bc:
             if isinstance(cond, Flux):
-                src[idx] += _as_function(cond.q)(t) * self.flux_area[idx] / self.p.volume[idx]
+                src[idx] += self._q(bname, cond, t) * self.flux_area[idx] / self.p.volume[idx]
         return src
 
     def boundary_inflow_rate(self, t: float) -> float:
-        """Total prescribed-flux inflow (volume per time per unit width)."""
+        """Total prescribed-flux inflow (volume per time per unit width; collective)."""
         local = 0.0
-        for _, cond, idx in self.bc:
+        for bname, cond, idx in self.bc:
             if isinstance(cond, Flux):
-                local += float((_as_function(cond.q)(t) * self.flux_area[idx]).sum())
+                local += float((self._q(bname, cond, t) * self.flux_area[idx]).sum())
         return self.comm.allreduce(local)
 
     def fixed_exchange_rate(self, st: State) -> float:
-        """Water entering the domain through prescribed-head particles per unit time.
+        r"""Water entering the domain through prescribed-head particles per unit time.
 
         The pair fluxes of eq. (57) from prescribed-head particles j into free particles i,
         as the receiving particles see them,
@@ -272,16 +383,26 @@ class SeepageProblem:
         return out
 
     def apply_limits(self, t: float, h: np.ndarray, balance: dict):
-        """Seepage face, ponding and spring limits after a step; book the removed water."""
+        """Seepage face, ponding and spring limits after a step; book the removed water.
+
+        Collective: the removed water is summed over all ranks (every rank books the same
+        totals, whichever rank owns the limited particles).
+        """
         V = self.p.volume
+        removed = {}
         for idx, upper, key in self.limits():
             lim = upper(t)
             over = h[idx] > lim
-            if over.any():
-                j = idx[over]
-                w_before = self._water_at(j, h[j])
-                h[j] = lim[over]
-                balance[key] += float((V[j] * (w_before - self._water_at(j, h[j]))).sum())
+            j = idx[over]
+            w_before = self._water_at(j, h[j])
+            h[j] = lim[over]
+            removed[key] = removed.get(key, 0.0) + float(
+                (V[j] * (w_before - self._water_at(j, h[j]))).sum())
+        if removed:  # the same keys on every rank (from the scene's conditions)
+            keys = sorted(removed)
+            totals = self.comm.allreduce(np.array([removed[k] for k in keys]))
+            for k, v in zip(keys, totals):
+                balance[k] += float(v)
         for _, cond, idx in self.bc:
             if isinstance(cond, Flux) and cond.h_min is not None:
                 h[idx] = np.maximum(h[idx], cond.h_min)
@@ -320,9 +441,9 @@ class SeepageProblem:
         q = np.zeros((p.n_local, d))
         for m in range(d):
             for n in range(d):
-                kc = st.kr * self.ksat[:, m, n]
-                if not np.any(kc):
+                if not self.k_component_used[m, n]:  # a global decision (collectives below)
                     continue
+                kc = st.kr * self.ksat[:, m, n]
                 kv = p.global_vector(kc)
                 kh = p.global_vector(kc * st.H)
                 gH = self.gradient(H, n)
@@ -374,12 +495,4 @@ class SeepageProblem:
             i = int(self.p.gid[np.argmax(bad)]) if bad.any() else -1
             i = self.comm.allreduce(i, op=MPI.MAX)
             raise SolverError(f"non-finite pressure head at step {step}, t = {t:g} "
-                              f"{self.scene.time_unit}, particle {i}; last good output kept")
-
-
-def _describe(comm, title: str, values: dict):
-    if comm.rank == 0:
-        print(f"sphpetsc {title} options (current values):")
-        for k, v in values.items():
-            print(f"  {k} <{v}>")
-
+                              f"{self.scene.time_unit}, particle {i}")

@@ -11,6 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
+import math
+
 import numpy as np
 
 from ..errors import InputError
@@ -27,6 +29,27 @@ def _register(cls):
 
 def _as_function(value) -> Callable[[float], float]:
     return value if callable(value) else (lambda t, v=float(value): v)
+
+
+def _finite_number(boundary: str, kind: str, name: str, value, *, allow_none=False):
+    """Refuse a non-finite (or non-numeric) parameter of a condition; callables pass."""
+    if value is None and allow_none:
+        return
+    if callable(value):
+        return
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{kind} on {boundary!r}: {name} = {value!r} is not a number") from None
+    if not math.isfinite(v):
+        raise InputError(f"{kind} on {boundary!r}: {name} = {value!r} must be finite")
+
+
+def checked_value(boundary: str, kind: str, name: str, value: float, t: float) -> float:
+    """A time-dependent parameter's value at t, refused if not finite (same on every rank)."""
+    if not math.isfinite(value):
+        raise InputError(f"{kind} on {boundary!r}: {name}({t:g}) = {value!r} is not finite")
+    return value
 
 
 def _n_args(fn) -> int:
@@ -56,6 +79,10 @@ class PrescribedHead:
     def __post_init__(self):
         if (self.H is None) == (self.pressure_head is None):
             raise InputError("prescribed_head needs exactly one of H= or pressure_head=")
+
+    def check(self, boundary: str):
+        _finite_number(boundary, self.kind, "H", self.H, allow_none=True)
+        _finite_number(boundary, self.kind, "pressure_head", self.pressure_head, allow_none=True)
 
     def value(self, t: float, z: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
         """Pressure head at the particles (elevations ``z``, points ``x``) at time t.
@@ -89,6 +116,14 @@ class Flux:
     h_min: float | None = None
     kind = "flux"
 
+    def check(self, boundary: str):
+        _finite_number(boundary, self.kind, "q", self.q)
+        _finite_number(boundary, self.kind, "h_max", self.h_max)
+        _finite_number(boundary, self.kind, "h_min", self.h_min, allow_none=True)
+        if self.h_min is not None and not self.h_min < self.h_max:
+            raise InputError(f"flux on {boundary!r}: h_min = {self.h_min} must be below "
+                             f"h_max = {self.h_max}")
+
 
 @_register
 @dataclass
@@ -101,6 +136,9 @@ class SeepageFace:
     h_max: float = 0.0
     kind = "seepage_face"
 
+    def check(self, boundary: str):
+        _finite_number(boundary, self.kind, "h_max", self.h_max)
+
 
 @_register
 @dataclass
@@ -109,5 +147,8 @@ class Spring:
 
     H_max: float
     kind = "spring"
+
+    def check(self, boundary: str):
+        _finite_number(boundary, self.kind, "H_max", self.H_max)
 
 

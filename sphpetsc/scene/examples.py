@@ -4,16 +4,31 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..app.params import Param
+from ..errors import InputError
+from ..sph.operators import SECOND_DERIVATIVE_SCHEMES
+from .geometry import Interval
+
 from .conditions import Flux, PrescribedHead
 from .materials import Material, storage_coefficient
 from .scene import Scene
 from .soils import from_name
 
-__all__ = ["TABLE3", "example1_column"]
+__all__ = ["TABLE3", "EXAMPLE1_PARAMETERS", "example1_column"]
 
 #: Table 3 of the paper (Example 1): Gardner soil, permeability in m/day, moduli in kPa.
 TABLE3 = dict(height=3.0, k_sat=1.0, alpha=2.0, S_sat=1.0, S_res=0.23, porosity=0.4,
               K_w=2.0e6, K_s=2.0e5)
+
+
+#: the case parameters of the Example 1 cases (``@parameters(**EXAMPLE1_PARAMETERS, q=...)``)
+EXAMPLE1_PARAMETERS = dict(
+    dx=Param("m", "particle spacing", gt=0, le=0.3, valid="0 < dx <= 0.3 (10 particles or more "
+             "over the 3 m column)"),
+    t_end=Param("day", "simulated time", gt=0),
+    n_out=Param("", "output times after t = 0", ge=1, integer=True),
+    scheme=Param("", "second-derivative scheme of eq. (57)", choices=SECOND_DERIVATIVE_SCHEMES),
+)
 
 
 def example1_column(*, q: float, dx: float = 0.02, t_end: float = 5.0, n_out: int = 10,
@@ -26,6 +41,13 @@ def example1_column(*, q: float, dx: float = 0.02, t_end: float = 5.0, n_out: in
     < 0 evaporation) at the top particle, with the ponding switch (h <= 0).
     """
     p = TABLE3
+    for what, value, ok, valid in (
+            ("dx", dx, 0 < dx <= p["height"] / 10, f"0 < dx <= {p['height'] / 10:g} m"),
+            ("t_end", t_end, 0 < t_end < np.inf, "0 < t_end < inf"),
+            ("n_out", n_out, float(n_out).is_integer() and n_out >= 1, "an integer >= 1"),
+            ("q", q, bool(np.isfinite(q)) if not callable(q) else True, "finite")):
+        if not ok:
+            raise InputError(f"example 1 column: {what} = {value!r} is invalid; valid: {valid}")
     # ---- Particles ----------------------------------------------------------------------------
     z = dx * np.arange(-3, int(round(p["height"] / dx)) + 1)
     # ---- Soil ---------------------------------------------------------------------------------
@@ -38,7 +60,8 @@ def example1_column(*, q: float, dx: float = 0.02, t_end: float = 5.0, n_out: in
                   initial=lambda x: -x[:, -1],
                   output_times=(np.linspace(0.0, t_end, n_out + 1)[1:] if output_times is None
                                 else np.asarray(output_times, float)),
-                  probes={"surface": [p["height"]], "mid": [p["height"] / 2]})
+                  probes={"surface": [p["height"]], "mid": [p["height"] / 2]},
+                  domain=Interval(0.0, p["height"]))
     scene.set_material(0, material)
     # ---- Boundary conditions --------------------------------------------------------------------
     scene.add_condition("water_table", PrescribedHead(H=0.0))

@@ -36,6 +36,7 @@ from ..errors import InputError
 
 __all__ = [
     "Domain",
+    "Interval",
     "Region",
     "BoundarySegment",
     "Interface",
@@ -487,6 +488,17 @@ class Domain:
         k = self.region_names.index(name)
         return float(np.count_nonzero(ids == k) * (xmax - xmin) * (ymax - ymin) / n**2)
 
+    @property
+    def measure(self) -> float:
+        """The domain's area (m^2): what particle volumes should sum to."""
+        return self.area
+
+    def distance_outside(self, points: np.ndarray) -> np.ndarray:
+        """How far each point lies outside the domain (0 inside or on the boundary), m."""
+        inside = self.contains(points)
+        d = self.distance_to_boundary(points)
+        return np.where(inside, 0.0, d)
+
     def __repr__(self) -> str:
         return (
             f"Domain(area={self.area:.6g}, bounds={self.bounds}, regions={list(self.regions)}, "
@@ -506,3 +518,45 @@ def _oriented_clip(edge: LineString, cover: BaseGeometry) -> LineString | MultiL
             c = c[::-1]
         out.append(LineString(c))
     return MultiLineString(out) if len(out) != 1 else out[0]
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A 1D domain ``lower <= z <= upper`` (a soil column), for scenes of dimension 1.
+
+    Attributes
+    ----------
+    lower, upper : float
+        The ends, m.
+    """
+
+    lower: float
+    upper: float
+
+    def __post_init__(self):
+        if not (np.isfinite(self.lower) and np.isfinite(self.upper) and self.upper > self.lower):
+            raise GeometryError(f"Interval needs finite lower < upper, got [{self.lower}, "
+                                f"{self.upper}]")
+
+    @property
+    def measure(self) -> float:
+        """Length, m."""
+        return float(self.upper - self.lower)
+
+    @property
+    def bounds(self) -> tuple[float, float]:
+        return (float(self.lower), float(self.upper))
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        """Mask of the points in the interval (the ends included, to 1e-9 of its length)."""
+        z = np.asarray(points, dtype=float).reshape(len(points), -1)[:, -1]
+        tol = 1e-9 * self.measure
+        return (z >= self.lower - tol) & (z <= self.upper + tol)
+
+    def distance_outside(self, points: np.ndarray) -> np.ndarray:
+        """How far each point lies outside the interval (0 inside), m."""
+        z = np.asarray(points, dtype=float).reshape(len(points), -1)[:, -1]
+        return np.maximum(np.maximum(self.lower - z, z - self.upper), 0.0)
+
+    def __repr__(self) -> str:
+        return f"Interval({self.lower:g}, {self.upper:g})"

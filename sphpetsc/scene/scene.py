@@ -34,6 +34,14 @@ class Scene:
     interfaces : optional callable ``cut(x_i, x_j) -> bool mask`` of pairs crossing an
         impermeable interface (e.g. ``Domain.pair_crosses_interface``).
     gravity : H = h + z if true, H = h otherwise (horizontal plane problems).
+    domain : optional :class:`~sphpetsc.scene.geometry.Domain` (2D) or
+        :class:`~sphpetsc.scene.geometry.Interval` (1D) the particles fill. With it the set-up
+        reports how well the particle volumes tile it and refuses particles outside it that
+        carry no boundary condition (boundary layers carry one).
+    precedence : boundary names in order of precedence. Boundaries with conditions may not
+        share particles, unless both are listed here: a shared particle then keeps only the
+        condition of the boundary listed first (for example ``("upstream", "crest")``: the
+        corner particle holds the upstream head, not the crest's seepage-face limit).
     """
 
     points: np.ndarray
@@ -51,6 +59,8 @@ class Scene:
     mirror: np.ndarray | None = None
     interfaces: Callable | None = None
     name: str = "scene"
+    domain: object | None = None
+    precedence: tuple = ()
 
     def __post_init__(self):
         self.points = np.asarray(self.points, dtype=float)
@@ -63,6 +73,7 @@ class Scene:
             self.region, np.int32)
         if self.mirror is not None:
             self.mirror = np.asarray(self.mirror, np.int64)
+        self.precedence = tuple(self.precedence)
         ops.validate_particles(self.points, self.volumes, self.h)
 
     @classmethod
@@ -189,8 +200,17 @@ class Scene:
         if self.output_times is None or len(self.output_times) == 0:
             raise InputError("the scene has no output times")
         t = np.asarray(self.output_times, float)
+        if not np.all(np.isfinite(t)):
+            raise InputError(f"output times must be finite, got {t.tolist()}")
         if np.any(np.diff(t) <= 0) or t[0] < 0:
             raise InputError(f"output times must be non-negative and increasing, got {t}")
+        if t[-1] <= 0:
+            raise InputError(f"the last output time (the end of the run) must be > 0, got {t[-1]}")
+        for bname, cond in self.conditions:
+            check = getattr(cond, "check", None)
+            if check is not None:
+                check(bname)
+        self._check_overlaps()
         for pname, pt in self.probes.items():
             pt = np.asarray(pt, float)
             if pt.shape != (self.dim,):
@@ -199,6 +219,54 @@ class Scene:
             if d > 2 * self.h.max():
                 raise InputError(f"probe {pname!r} at {pt.tolist()} selects no particle "
                                  f"(nearest is {d:.3g} away)")
+
+    def _check_overlaps(self):
+        """Boundaries with conditions may not share particles (unless :attr:`precedence`)."""
+        n = len(self.points)
+        with_cond: dict[str, list[str]] = {}
+        for bname, cond in self.conditions:
+            with_cond.setdefault(bname, []).append(cond.kind)
+        for bname, kinds in with_cond.items():
+            if len(kinds) > 1:
+                raise InputError(f"boundary {bname!r} has {len(kinds)} conditions "
+                                 f"({', '.join(kinds)}); give each its own boundary (a flux "
+                                 f"boundary limits itself with Flux(ponding=True))")
+        for name in self.precedence:
+            if name not in self.boundaries:
+                raise InputError(f"precedence names unknown boundary {name!r}; boundaries: "
+                                 f"{', '.join(sorted(self.boundaries))}")
+        names = list(with_cond)
+        masks = {b: np.asarray(self.boundaries[b], bool) for b in names}
+        for i, a in enumerate(names):
+            for b in names[i + 1:]:
+                both = np.flatnonzero(masks[a] & masks[b])
+                if both.size and not (a in self.precedence and b in self.precedence):
+                    ids = ", ".join(map(str, both[:8])) + (", ..." if both.size > 8 else "")
+                    raise InputError(
+                        f"boundaries {a!r} ({with_cond[a][0]}) and {b!r} ({with_cond[b][0]}) "
+                        f"share {both.size} particle(s) (ids {ids}); make the masks disjoint, "
+                        f"or say which wins with Scene(precedence=({a!r}, {b!r}))")
+        if self.mirror is not None:
+            for b in names:
+                bad = np.flatnonzero(masks[b] & (self.mirror >= 0))
+                if bad.size:
+                    raise InputError(f"boundary {b!r} ({with_cond[b][0]}) includes mirror "
+                                     f"particles (ids {', '.join(map(str, bad[:8]))}): eq. (74) "
+                                     f"particles copy their soil particle and carry no condition")
+        del n
+
+    def condition_masks(self) -> dict[str, np.ndarray]:
+        """The particles each condition acts on, after :attr:`precedence` (disjoint)."""
+        order = sorted({b for b, _ in self.conditions},
+                       key=lambda b: (self.precedence.index(b) if b in self.precedence
+                                      else len(self.precedence)))
+        taken = np.zeros(len(self.points), bool)
+        out = {}
+        for b in order:
+            m = np.asarray(self.boundaries[b], bool) & ~taken
+            taken |= m
+            out[b] = m
+        return out
 
     @property
     def time_unit(self) -> str:

@@ -73,31 +73,60 @@ CONSERVATIVE_OFFSET_MAX = 0.2
 class _Pattern:
     """The nonzero pattern all operator Mats share, built once (global column indices).
 
-    ``W`` Mats use the pair pattern; ``G`` Mats the pair pattern with the diagonal first in
-    each row (:meth:`with_diagonal` puts the values there).
+    Each row holds its diagonal first, then its pairs, then any ``extra`` entries (global
+    columns that are not pairs, e.g. the soil particle an eq. (74) mirror particle copies,
+    which may lie beyond the kernel support); W and G store zeros on the diagonal/extras
+    they do not use, so W, G and the implicit Jacobian share one pattern (MatAXPY with
+    SAME_NONZERO_PATTERN). :meth:`with_diagonal` puts values on it.
     """
 
-    def __init__(self, geom: ops.PairGeometry, row_all: np.ndarray):
+    def __init__(self, geom: ops.PairGeometry, row_all: np.ndarray, extra=None):
         n = geom.n_rows
         it = PETSc.IntType
         row_all = np.asarray(row_all).astype(it)
         self.n = n
-        self.indptr = geom.indptr.astype(it)
-        self.cols = row_all[geom.col]
         self.row = geom.row
-        self.indptr_d = self.indptr + np.arange(n + 1, dtype=it)
-        self.diag = self.indptr_d[:-1]
-        self.offd = np.ones(len(self.cols) + n, dtype=bool)
-        self.offd[self.diag] = False
-        self.cols_d = np.empty(len(self.cols) + n, dtype=it)
-        self.cols_d[self.offd] = self.cols
+        cols = row_all[geom.col]
+        n_pair = np.diff(geom.indptr)
+        if extra is None:
+            e_row, e_col = np.zeros(0, np.int64), np.zeros(0, it)
+        else:
+            e_row, e_col = (np.asarray(a) for a in extra)
+            e_col = e_col.astype(it)
+            # drop extras that are already pairs or the diagonal
+            key = lambda r, c: r.astype(np.int64) * (int(row_all.max(initial=0)) + 2) + c  # noqa: E731
+            have = np.concatenate([key(geom.row, cols), key(np.arange(n), row_all[:n])])
+            new = ~np.isin(key(e_row, e_col), have)
+            e_row, e_col = e_row[new], e_col[new]
+            order = np.argsort(e_row, kind="stable")
+            e_row, e_col = e_row[order], e_col[order]
+        n_extra = np.bincount(e_row, minlength=n)
+        per_row = 1 + n_pair + n_extra
+        self.indptr_d = np.concatenate([[0], np.cumsum(per_row)]).astype(it)
+        start = self.indptr_d[:-1]
+        self.diag = start
+        # slot of pair k (row r, its j-th pair): start[r] + 1 + j
+        j_in_row = np.arange(len(cols)) - np.repeat(geom.indptr[:-1], n_pair)
+        self.pairs = (start[geom.row] + 1 + j_in_row).astype(np.int64)
+        e_first = np.concatenate([[0], np.cumsum(n_extra)])[:-1]
+        e_j = np.arange(len(e_row)) - np.repeat(e_first, n_extra)
+        self.extras = (start[e_row] + 1 + n_pair[e_row] + e_j).astype(np.int64)
+        self.cols_d = np.empty(int(self.indptr_d[-1]), dtype=it)
         self.cols_d[self.diag] = row_all[:n]
+        self.cols_d[self.pairs] = cols
+        self.cols_d[self.extras] = e_col
 
     def with_diagonal(self, w: np.ndarray) -> np.ndarray:
-        """Values on the pattern-with-diagonal: w off the diagonal, -sum_j w_ij on it."""
-        v = np.empty(len(self.cols_d))
-        v[self.offd] = w
+        """Values on the pattern: w on the pairs, -sum_j w_ij on the diagonal, 0 on extras."""
+        v = np.zeros(len(self.cols_d))
+        v[self.pairs] = w
         v[self.diag] = -np.bincount(self.row, weights=w, minlength=self.n)
+        return v
+
+    def pairs_only(self, w: np.ndarray) -> np.ndarray:
+        """Values on the pattern: w on the pairs, 0 on the diagonal and the extras."""
+        v = np.zeros(len(self.cols_d))
+        v[self.pairs] = w
         return v
 
 
@@ -119,6 +148,8 @@ class SPHOperators:
         above ``surface_offset`` (a one-sided support).
     keep_geometry : keep the pair geometry as ``self.geom`` (≈ 50 B per pair, more than the
         Mats); by default it is freed after assembly and ``self.geom`` is ``None``.
+    extra_entries : optional (local rows, global columns) added to the shared nonzero pattern
+        with zero values (e.g. mirror links of eq. 74 that the implicit Jacobian needs).
     """
 
     def __init__(
@@ -134,6 +165,7 @@ class SPHOperators:
         surface_offset: float | None = 0.15,
         surface_candidates: np.ndarray | None = None,
         keep_geometry: bool = False,
+        extra_entries: tuple[np.ndarray, np.ndarray] | None = None,
     ):
         if surface_weights not in ("scheme", "plain"):
             raise InputError(f"surface_weights must be 'scheme' or 'plain', got {surface_weights!r}")
@@ -159,6 +191,8 @@ class SPHOperators:
             )
             if cut is not None:
                 geom = _remove_pairs(geom, cut(geom, particles.x_all))
+            #: distance from each owned particle to its nearest neighbour (inf: none)
+            self.nearest = _row_min(geom.r, geom.indptr, geom.n_rows)
         t1 = time.perf_counter()
         with _EV_WEIGHTS:
             # eq. (68): D_surf = sum_j V_j W_ij (self included); < threshold: free surface
@@ -249,7 +283,7 @@ class SPHOperators:
         t2 = time.perf_counter()
         with _EV_ASSEMBLY:
             n, N = particles.n_local, particles.n_global
-            pat = _Pattern(geom, particles.row_all)
+            pat = _Pattern(geom, particles.row_all, extra_entries)
             n_pairs = len(geom.r)
             self.geom = geom if keep_geometry else None
             del geom  # the pattern holds what assembly needs
@@ -266,8 +300,7 @@ class SPHOperators:
                 # the pattern of G (an explicit zero diagonal): W, G and the implicit
                 # solver's Jacobian share one nonzero pattern, so MatAXPY between them is
                 # SAME_NONZERO_PATTERN (a straight add of value arrays, not a merge)
-                wd = np.zeros(len(pat.cols_d))
-                wd[pat.offd] = ow.w
+                wd = pat.pairs_only(ow.w)
                 self.W[c] = _aij(self.comm, pat.indptr_d, pat.cols_d, wd, n, N)
                 del wd
                 self.rowsum[c] = particles.global_vector(
@@ -400,6 +433,16 @@ class SPHOperators:
             for A in [X, *Y.values()]:
                 A.destroy()
             self._dense = None
+
+
+def _row_min(values: np.ndarray, indptr: np.ndarray, n: int) -> np.ndarray:
+    """Minimum of ``values`` over each CSR row (inf for an empty row)."""
+    out = np.full(n, np.inf)
+    counts = np.diff(indptr)
+    rows = np.flatnonzero(counts)
+    if rows.size:
+        out[rows] = np.minimum.reduceat(values, indptr[:-1][rows])
+    return out
 
 
 def _remove_pairs(geom: ops.PairGeometry, remove: np.ndarray) -> ops.PairGeometry:

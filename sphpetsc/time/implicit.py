@@ -50,16 +50,20 @@ depend on dt.
 from __future__ import annotations
 
 import logging
+import math
 import time
 
 import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from ..errors import InputError, SolverError
+from ..app import options
+from ..app.terminal import Progress
+from ..errors import SolverError
 from ..io.recorder import RunRecorder
-from ..problem.problem import SeepageProblem, _describe
+from ..problem.problem import SeepageProblem
 from ..scene.scene import Scene
+from .control import Interrupts, announce, finish, open_run
 
 __all__ = ["ImplicitSolver", "METHODS"]
 
@@ -79,53 +83,98 @@ _EV_STEP = PETSc.Log.Event("implicit_step")
 _SAME = PETSc.Mat.Structure.SAME_NONZERO_PATTERN
 
 
+options.register("method", str, "newton", "", "nonlinear method of each implicit step "
+                 "(Picard = h form, modified Picard = mixed form of Celia et al. 1990, Newton)",
+                 choices=tuple(METHODS), applies="implicit")
+options.register("form", str, None, "", "residual form (default: from -seepage_method)",
+                 choices=("h", "mixed"), applies="implicit")
+options.register("jacobian", str, None, "", "Jacobian (default: from -seepage_method)",
+                 choices=("picard", "newton"), applies="implicit")
+options.register("dt0", float, None, "T", "first time step (default: a tenth of the first "
+                 "output time)", valid="> 0, finite", check=lambda v: 0 < v < math.inf,
+                 applies="implicit")
+options.register("dt_max", float, math.inf, "T", "largest time step", valid="> 0 (inf: none)",
+                 check=lambda v: v > 0, applies="implicit")
+options.register("dt_grow", float, 1.5, "1", "step growth factor after an easy step",
+                 valid="1 <= value < inf", check=lambda v: 1 <= v < math.inf, applies="implicit")
+options.register("dt_cut", float, 0.5, "1", "step cut factor after a failed step",
+                 valid="0 < value < 1", check=lambda v: 0 < v < 1, applies="implicit")
+options.register("easy_its", int, 6, "", "SNES iterations at or below which dt grows",
+                 valid=">= 1", check=lambda v: v >= 1, applies="implicit")
+options.register("max_retries", int, 12, "", "cuts of one step before the run stops",
+                 valid=">= 0", check=lambda v: v >= 0, applies="implicit")
+options.register("dh_max", float, math.inf, "m", "reject a step whose largest head change "
+                 "exceeds this (inf: off)", valid="> 0", check=lambda v: v > 0,
+                 applies="implicit")
+options.register("theta", float, 1.0, "1", "theta method: 1 backward Euler, 0.5 "
+                 "Crank-Nicolson", valid="0.5 <= value <= 1", check=lambda v: 0.5 <= v <= 1,
+                 applies="implicit")
+options.register("active_set_its", int, 10, "", "re-solves of a step while a seepage face, "
+                 "ponding or spring set changes", valid=">= 1", check=lambda v: v >= 1,
+                 applies="implicit")
+
+
+def reason_name(enum, value: int) -> str:
+    """A PETSc converged/diverged reason by name (``DIVERGED_LINE_SEARCH (-6)``)."""
+    for name, v in vars(enum).items():
+        if not name.startswith("_") and isinstance(v, int) and v == value and name.upper() == name:
+            return f"{name} ({value})"
+    return str(value)
+
+
 class ImplicitSolver:
-    """Backward-Euler time stepping with SNES (see the module docstring for options)."""
+    """Backward-Euler / theta time stepping with SNES (see the module docstring for options)."""
+
+    kind = "implicit"
 
     def __init__(self, scene: Scene | SeepageProblem, *, comm=None, method: str = "newton",
                  dt0: float | None = None, dt_max: float | None = None, theta: float = 1.0,
                  **kw):
         self.pb = pb = scene if isinstance(scene, SeepageProblem) else SeepageProblem(
             scene, comm=comm, **kw)
-        opts = PETSc.Options("seepage_")
-        self.method = opts.getString("method", method)
-        if self.method not in METHODS:
-            raise InputError(f"unknown implicit method {self.method!r}; valid: "
-                             f"{', '.join(METHODS)}")
+        self.method = options.get("method", method)
         form, jac = METHODS[self.method]
-        self.form = opts.getString("form", form)
-        self.jacobian = opts.getString("jacobian", jac)
-        if self.form not in ("h", "mixed") or self.jacobian not in ("picard", "newton"):
-            raise InputError("-seepage_form must be h|mixed and -seepage_jacobian picard|newton")
+        self.form = options.get("form", form)
+        self.jacobian = options.get("jacobian", jac)
         times = np.asarray(pb.scene.output_times, float)
-        self.dt0 = opts.getReal("dt0", dt0 if dt0 is not None else times[0] / 10.0)
-        self.dt_max = opts.getReal("dt_max", dt_max if dt_max is not None else np.inf)
-        self.grow = opts.getReal("dt_grow", 1.5)
-        self.cut = opts.getReal("dt_cut", 0.5)
-        self.easy = opts.getInt("easy_its", 6)
-        self.max_retries = opts.getInt("max_retries", 12)
-        self.dh_max = opts.getReal("dh_max", np.inf)
-        self.theta = opts.getReal("theta", theta)
-        if not 0.5 <= self.theta <= 1.0:
-            raise InputError(f"-seepage_theta must be in [0.5, 1] (0.5 Crank-Nicolson, 1 "
-                             f"backward Euler), got {self.theta}")
-        if not self.dh_max > 0:
-            raise InputError(f"-seepage_dh_max must be > 0, got {self.dh_max}")
-        self.active_its = opts.getInt("active_set_its", 10)
-        self.progress_every = opts.getReal("progress", 5.0)
+        first = times[times > 0][0] if np.any(times > 0) else 1.0
+        self.dt0 = options.get("dt0", dt0 if dt0 is not None else first / 10.0)
+        self.dt_max = options.get("dt_max", dt_max)
+        self.grow = options.get("dt_grow")
+        self.cut = options.get("dt_cut")
+        self.easy = options.get("easy_its")
+        self.max_retries = options.get("max_retries")
+        self.dh_max = options.get("dh_max")
+        self.theta = options.get("theta", theta)
+        self.active_its = options.get("active_set_its")
+        self.progress_every = options.get("progress")
+        # run-level options, checked now rather than at the end of a long run
+        self.balance_tol = options.get("balance_tol")
+        options.get("overwrite")
+        options.get("restart")
         self.scene, self.p, self.comm = pb.scene, pb.p, pb.comm
         self._setup_snes()
 
+    def option_values(self) -> dict:
+        """Current values of the options this solver reads (name without prefix -> value)."""
+        return {"integrator": "implicit", "method": self.method, "form": self.form,
+                "jacobian": self.jacobian, "dt0": self.dt0, "dt_max": self.dt_max,
+                "dt_grow": self.grow, "dt_cut": self.cut, "easy_its": self.easy,
+                "max_retries": self.max_retries, "dh_max": self.dh_max, "theta": self.theta,
+                "active_set_its": self.active_its, "progress": self.progress_every,
+                **self.pb.option_values()}
+
     def describe(self):
-        """Print the solver's own options (``-help``) on rank 0; SNES/KSP print theirs."""
-        _describe(self.comm, "implicit solver", {
-            "-seepage_integrator": "implicit", "-seepage_method": self.method,
-            "-seepage_form": self.form, "-seepage_jacobian": self.jacobian,
-            "-seepage_dt0": self.dt0, "-seepage_dt_max": self.dt_max,
-            "-seepage_dt_grow": self.grow, "-seepage_dt_cut": self.cut,
-            "-seepage_easy_its": self.easy, "-seepage_max_retries": self.max_retries,
-            "-seepage_dh_max": self.dh_max, "-seepage_theta": self.theta,
-            "-seepage_active_set_its": self.active_its, **self.pb.option_values()})
+        """Print every option with its current value (``-help``) on rank 0."""
+        if self.comm.rank == 0:
+            print(options.describe(self.option_values()))
+
+    def run_info(self, case: dict | None = None) -> dict:
+        """What a restart must match (stored in run.h5)."""
+        return {"scene": self.scene.name, "n_particles": self.p.n_global,
+                "integrator": "implicit", "method": self.method, "form": self.form,
+                "jacobian": self.jacobian, "theta": self.theta, **self.pb.option_values(),
+                **(case or {})}
 
     # ---- set-up ------------------------------------------------------------------------------
     def _setup_snes(self):
@@ -271,7 +320,7 @@ class ImplicitSolver:
             # algebraic rows
             rows = np.flatnonzero((pb.fixed & ~pb.mirror) | self.active | pb.mirror)
             P.zeroRows((p.rows[rows]).astype(PETSc.IntType), diag=1.0)
-            if pb.mirror.any():
+            if pb.has_mirror:  # global: P.assemble() is collective, even with no local mirror
                 # d(H_v - H_k)/dh_k = -1 (H_k = h_k + z_k); the link is a neighbour, in pattern
                 for v, k in zip(p.rows[pb.mirror], pb.mirror_link_rows):
                     P.setValue(int(v), int(k), -1.0, addv=PETSc.InsertMode.INSERT_VALUES)
@@ -361,7 +410,8 @@ class ImplicitSolver:
             total_its += self.snes.getIterationNumber()
             total_lin += self.snes.getLinearSolveIterations()
             if reason <= 0:
-                return False, total_its, total_lin, str(reason)
+                return False, total_its, total_lin, "SNES " + reason_name(
+                    PETSc.SNES.ConvergedReason, reason)
             no_progress = self._false_snorm(reason, sweep)
             if saved is not None and no_progress:
                 # the re-solve after a set change made no progress (a failed line search at
@@ -370,7 +420,7 @@ class ImplicitSolver:
                 self._restore(saved)
                 return True, total_its, total_lin, "active-set-reverted"
             h = x.getArray(readonly=True)
-            if not np.isfinite(h).all():
+            if self.comm.allreduce(int(not np.isfinite(h).all())):  # collective decision
                 return False, total_its, total_lin, "non-finite"
             changed = 0
             r_free = self._free_residual(h)
@@ -387,7 +437,8 @@ class ImplicitSolver:
                 self.active[idx[release]] = False
                 changed += int(over.sum() + release.sum())
             if not self.comm.allreduce(changed):
-                return True, total_its, total_lin, str(reason)
+                return True, total_its, total_lin, reason_name(PETSc.SNES.ConvergedReason,
+                                                               reason)
         # the last sweep changed the set after its solve: that solution belongs to the set
         # before the change; keep that set, so the balance books what was solved
         self._restore(saved)
@@ -401,111 +452,103 @@ class ImplicitSolver:
         self._free_residual(x_prev)  # _last_state/_last_div of the kept solution
 
     # ---- run ----------------------------------------------------------------------------------
-    def run(self, outdir=None, *, t_end: float | None = None) -> dict:
+    def run(self, outdir=None, *, t_end: float | None = None, overwrite: bool | None = None,
+            restart=None, case: dict | None = None) -> dict:
+        """Integrate to ``t_end`` (the last output time), writing to ``outdir`` (collective).
+
+        Same parameters and return value as :meth:`sphpetsc.time.ExplicitSolver.run`
+        (``overwrite``, ``restart``, ``case``; SIGINT/SIGTERM stop after the current step
+        with a checkpoint). A step that fails ``-seepage_max_retries`` times ends the run
+        with ``status = "failed"`` in ``summary.json`` and a :class:`SolverError`.
+        """
         pb, sc, comm = self.pb, self.scene, self.comm
         times = np.asarray(sc.output_times, float)
-        t_end = times[-1] if t_end is None else t_end
-        h = sc.initial(self.p.x).astype(float)
-        h[pb.mirror] = 0.0
-        pb.fixed_values(0.0, h)
-        rec = RunRecorder(pb, outdir, h)
-        rec.scheme_source = 0.0
-        # rates at the start of the step (theta method): div + src per particle, and the
-        # booked exchange / flux / scheme-source rates
-        self._old_rate = np.zeros(self.p.n_local)
+        t_end = times[-1] if t_end is None else float(t_end)
+        info = self.run_info(case)
+        outdir, overwrite, point = open_run(pb, outdir, overwrite=overwrite, restart=restart,
+                                            run_info=info)
+        n = self.p.n_local
+        self._old_rate = np.zeros(n)
         old = {"exchange": 0.0, "flux": 0.0, "scheme": 0.0}
-        if self.theta < 1.0:
-            self.h_old, self.theta_old, self.dt, self.t_new = h.copy(), None, 1.0, 0.0
-            th, self.theta = self.theta, 1.0
-            self.theta_old = pb.state(h.copy()).water
-            self._free_residual(h)  # at t = 0: fills _last_div/_last_src/_last_state
-            self.theta = th
-            self._old_rate = self._last_div + self._last_src
-            old = self._rates_now(h)
-        pb.apply_limits(0.0, h, rec.balance)
-        rec.storage0 = pb.storage(h)
-        t, dt = 0.0, self.dt0
-        steps = rejected = nonlinear = linear = 0
-        next_out = 0
-        wall0 = time.perf_counter()
-        last_print = 0.0
-        while next_out < len(times) and times[next_out] <= 0.0:
-            rec.output(float(times[next_out]), h)
-            next_out += 1
-        while t < t_end * (1 - 1e-12):
-            dt_wanted = dt = min(dt, self.dt_max)
-            if next_out < len(times):
-                dt = min(dt, times[next_out] - t)  # this step only: dt_wanted is kept
-            retries = 0
-            while True:
-                self.h_old = h.copy()
+        if point is None:
+            h = pb.initial_head()
+            h[pb.mirror] = 0.0
+            pb.fixed_values(0.0, h)
+            pb.apply_limits(0.0, h, {k: 0.0 for k in RunRecorder.KEYS})  # the initial state
+            if self.theta < 1.0:
+                # rates at the start of the first step (theta method): div + src per
+                # particle, and the booked exchange / flux / scheme-source rates
+                self.h_old, self.dt, self.t_new = h.copy(), 1.0, 0.0
+                th, self.theta = self.theta, 1.0
                 self.theta_old = pb.state(h.copy()).water
-                self.dt, self.t_new = dt, t + dt
-                with _EV_STEP:
-                    ok, its, lin, reason = self._solve_step(h)
-                nonlinear += its
-                linear += lin
-                scale = self.cut
-                if ok and np.isfinite(self.dh_max):
-                    moving = ~pb.fixed
-                    x = self._x.getArray(readonly=True)
-                    dh = comm.allreduce(float(np.abs(x[moving] - self.h_old[moving]).max(
-                        initial=0.0)), op=MPI.MAX)
-                    if dh > self.dh_max:
-                        ok, reason = False, f"dh {dh:.3g} > dh_max"
-                        scale = min(self.cut, 0.8 * self.dh_max / dh)
-                if ok:
-                    self._reset_active = False
-                    break
-                self._reset_active = True
-                rejected += 1
-                retries += 1
-                if retries > self.max_retries:
-                    raise SolverError(
-                        f"implicit step at t = {t:g} {sc.time_unit} failed {retries} times "
-                        f"(last dt = {dt:.3g}, SNES reason {reason}); last good output kept")
-                log.info("step rejected at t = %g (dt = %.3g, reason %s): cutting dt", t, dt,
-                         reason)
-                dt *= scale
-            h_new = self._x.getArray(readonly=True).copy()
-            # book the boundary exchange of the step: end-of-step rates (backward Euler), or
-            # theta end + (1 - theta) start (theta method)
-            r = self._free_residual(h_new)
-            V = self.p.volume
-            new = self._rates_now(h_new)
-            th = self.theta
-            for key, name in (("boundary_in", "exchange"), ("flux_in", "flux")):
-                rec.balance[key] += (th * new[name] + (1 - th) * old[name]) * dt
-            rec.scheme_source += (th * new["scheme"] + (1 - th) * old["scheme"]) * dt
-            for idx, _upper, key in pb.limits():
-                act = idx[self.active[idx]]
-                # a held particle stores what its free equation allows; the rest leaves
-                # (r is the theta-scaled residual: times theta dt it is water)
-                rec.balance[key] += comm.allreduce(float((-V[act] * r[act]).sum())) * th * dt
-            old = new
-            if th < 1.0:
+                self._free_residual(h)  # at t = 0: fills _last_div/_last_src/_last_state
+                self.theta = th
                 self._old_rate = self._last_div + self._last_src
-            h = h_new
-            t = self.t_new
-            steps += 1
-            # iteration-count control: grow when SNES converged easily, shrink when it
-            # struggled; an output-time clip of this step does not carry over
-            if retries or dt >= dt_wanted * (1 - 1e-12) or its > self.easy:
-                dt_wanted = dt
-            its_step = max(its, 1)
-            factor = self.grow if its_step <= self.easy else max(self.cut, self.easy / its_step)
-            dt = dt_wanted * factor
-            pb.check_finite(h, steps, t)
-            while next_out < len(times) and t >= times[next_out] * (1 - 1e-12):
-                rec.output(float(times[next_out]), h)
-                next_out += 1
-            wall = time.perf_counter() - wall0
-            if comm.rank == 0 and wall - last_print >= self.progress_every:
-                last_print = wall
-                print(f"[sphpetsc] t = {t:.6g} {sc.time_unit}  dt = {dt:.3g}  steps = {steps}  "
-                      f"rejected = {rejected}  snes its = {nonlinear}  ksp its = {linear}  "
-                      f"wall = {wall:.1f} s", flush=True)
-        wall = time.perf_counter() - wall0
+                old = self._rates_now(h)
+            c = {"t": 0.0, "dt": self.dt0, "steps": 0, "rejected": 0, "nonlinear": 0,
+                 "linear": 0, "wall_time": 0.0, "next_out": int(np.searchsorted(
+                     times, 0.0, side="right")), "reset_active": True}
+        else:
+            h = np.array(point.arrays["h"], dtype=float)
+            c = dict(point.state["solver"])
+            old = dict(c["old"])
+            self.active[:] = point.arrays["active"].astype(bool)
+            self.active_value[:] = point.arrays["active_value"]
+            if "old_rate" in point.arrays:
+                self._old_rate = np.array(point.arrays["old_rate"], dtype=float)
+        self._reset_active = bool(c["reset_active"])
+        rec = RunRecorder(pb, outdir, h, overwrite=overwrite, resume=point, run_info=info)
+        announce(comm, pb, rec, point)
+        if point is None:
+            rec.scheme_source = 0.0
+        t, dt = float(c["t"]), float(c["dt"])
+        steps, rejected = int(c["steps"]), int(c["rejected"])
+        nonlinear, linear = int(c["nonlinear"]), int(c["linear"])
+        next_out, wall_before = int(c["next_out"]), float(c["wall_time"])
+
+        def checkpoint(next_dt: float, wall: float, n_out: int) -> tuple[dict, dict]:
+            arrays = {"active": self.active.astype(np.int8), "active_value": self.active_value}
+            if self.theta < 1.0:
+                arrays["old_rate"] = self._old_rate
+            return ({"kind": "implicit", "t": t, "dt": next_dt, "steps": steps,
+                     "rejected": rejected, "nonlinear": nonlinear, "linear": linear,
+                     "wall_time": wall, "next_out": n_out, "old": dict(old),
+                     "reset_active": bool(self._reset_active)}, arrays)
+
+        if point is None:
+            rec.output(0.0, h, checkpoint(dt, 0.0, next_out))
+        progress = Progress(comm, t_start=t, t_end=t_end, time_unit=sc.time_unit,
+                            every=self.progress_every)
+        interrupts = Interrupts(comm)
+        wall0 = time.perf_counter()
+        status, error, last_reason = "completed", None, None
+        try:
+            with interrupts:
+                while t < t_end * (1 - 1e-12):
+                    h, t, dt, stats = self._advance(h, t, dt, times, next_out, rec, old)
+                    steps += 1
+                    rejected += stats["rejected"]
+                    nonlinear += stats["its"]
+                    linear += stats["lin"]
+                    last_reason = stats["reason"]
+                    pb.check_finite(h, steps, t)
+                    wall = wall_before + time.perf_counter() - wall0
+                    while next_out < len(times) and t >= times[next_out] * (1 - 1e-12):
+                        next_out += 1
+                        rec.output(float(times[next_out - 1]), h, checkpoint(dt, wall, next_out))
+                    if t < t_end * (1 - 1e-12) and interrupts.requested():
+                        rec.interrupt(t, h, checkpoint(dt, wall, next_out))
+                        status = "interrupted"
+                        break
+                    progress.update(t, min(dt, self.dt_max), steps,
+                                    f"rejected {rejected}  SNES {nonlinear:,}  "
+                                                  f"KSP {linear:,}")
+        except SolverError as exc:
+            status, error = "failed", str(exc)
+        except BaseException:
+            rec.abandon()
+            raise
+        wall = wall_before + time.perf_counter() - wall0
         summary = {
             "case": sc.name, "time_unit": sc.time_unit,
             "integrator": "beuler" if self.theta == 1.0 else f"theta({self.theta:g})",
@@ -513,11 +556,79 @@ class ImplicitSolver:
             "snes_type": self.snes.getType(), "ksp_type": self.snes.getKSP().getType(),
             "pc_type": self.snes.getKSP().getPC().getType(),
             "scheme": pb.scheme, "kernel": pb.kernel, "averaging": pb.averaging,
-            "wall_time": wall, "steps": steps, "rejected_steps": rejected,
+            "wall_time": wall, "steps": steps, "rejected_steps": rejected, "t_final": t,
             "nonlinear_iterations": nonlinear, "linear_iterations": linear,
+            "last_snes_reason": last_reason,
             "active_effects": pb.effects, "partition": self.p.summary(),
         }
-        rec.close(summary)
         self.h_final = h
         self.summary = summary
-        return summary
+        return finish(comm, rec, summary, point=point, status=status, error=error)
+
+    def _advance(self, h, t, dt, times, next_out, rec, old):
+        """One accepted step from t (retrying with smaller dt); books the balance.
+
+        Returns (h_new, t_new, next dt, stats).
+        """
+        pb, comm, sc = self.pb, self.comm, self.scene
+        dt_wanted = dt = min(dt, self.dt_max)
+        if next_out < len(times):
+            dt = min(dt, times[next_out] - t)  # this step only: dt_wanted is kept
+        retries = rejected = its_total = lin_total = 0
+        while True:
+            self.h_old = h.copy()
+            self.theta_old = pb.state(h.copy()).water
+            self.dt, self.t_new = dt, t + dt
+            with _EV_STEP:
+                ok, its, lin, reason = self._solve_step(h)
+            its_total += its
+            lin_total += lin
+            scale = self.cut
+            if ok and np.isfinite(self.dh_max):
+                moving = ~pb.fixed
+                x = self._x.getArray(readonly=True)
+                dh = comm.allreduce(float(np.abs(x[moving] - self.h_old[moving]).max(
+                    initial=0.0)), op=MPI.MAX)
+                if dh > self.dh_max:
+                    ok, reason = False, f"dh {dh:.3g} m > -seepage_dh_max {self.dh_max:g}"
+                    scale = min(self.cut, 0.8 * self.dh_max / dh)
+            if ok:
+                self._reset_active = False
+                break
+            self._reset_active = True
+            rejected += 1
+            retries += 1
+            if retries > self.max_retries:
+                raise SolverError(
+                    f"implicit step at t = {t:g} {sc.time_unit} failed {retries} times "
+                    f"(last dt = {dt:.3g}, {reason}); more retries: -seepage_max_retries, a "
+                    f"smaller first step: -seepage_dt0, other solvers: -snes_type/-ksp_type/"
+                    f"-pc_type")
+            log.info("step rejected at t = %g (dt = %.3g, %s): cutting dt", t, dt, reason)
+            dt *= scale
+        h_new = self._x.getArray(readonly=True).copy()
+        # book the boundary exchange of the step: end-of-step rates (backward Euler), or
+        # theta end + (1 - theta) start (theta method)
+        r = self._free_residual(h_new)
+        V = self.p.volume
+        new = self._rates_now(h_new)
+        th = self.theta
+        for key, name in (("boundary_in", "exchange"), ("flux_in", "flux")):
+            rec.balance[key] += (th * new[name] + (1 - th) * old[name]) * dt
+        rec.scheme_source += (th * new["scheme"] + (1 - th) * old["scheme"]) * dt
+        for idx, _upper, key in pb.limits():
+            act = idx[self.active[idx]]
+            # a held particle stores what its free equation allows; the rest leaves
+            # (r is the theta-scaled residual: times theta dt it is water)
+            rec.balance[key] += comm.allreduce(float((-V[act] * r[act]).sum())) * th * dt
+        old.update(new)
+        if th < 1.0:
+            self._old_rate = self._last_div + self._last_src
+        # iteration-count control: grow when SNES converged easily, shrink when it
+        # struggled; an output-time clip of this step does not carry over
+        if retries or dt >= dt_wanted * (1 - 1e-12) or its > self.easy:
+            dt_wanted = dt
+        its_step = max(its, 1)
+        factor = self.grow if its_step <= self.easy else max(self.cut, self.easy / its_step)
+        return h_new, self.t_new, dt_wanted * factor, {
+            "rejected": rejected, "its": its_total, "lin": lin_total, "reason": reason}

@@ -1,43 +1,84 @@
-"""Choose the time integrator at run time: explicit leap-frog or implicit backward Euler.
+"""Choose the time integrator at run time: explicit leap-frog or implicit theta/SNES.
 
-``-seepage_integrator explicit|implicit`` (or ``-ts_type beuler`` / ``cn`` for implicit backward Euler / Crank-Nicolson, ``-ts_type
-euler|rk|ssp`` for PETSc's explicit integrators) picks the solver; the case file only says
-which is its default. Options of each solver: :class:`sphpetsc.time.ExplicitSolver`,
-:class:`sphpetsc.time.ImplicitSolver`.
+``-seepage_integrator explicit|implicit`` picks the solver; ``-ts_type`` may say it too:
+
+=====================  =====================================================================
+``-ts_type``           integrator
+=====================  =====================================================================
+(none), ``python``     the case's default; explicit = the paper's leap-frog (eq. 62)
+``euler|rk|ssp``       explicit, PETSc's integrator with the same right-hand side
+``beuler``             implicit, backward Euler (theta = 1)
+``cn``                 implicit, Crank-Nicolson (theta = 0.5)
+``theta``              implicit, theta from ``-ts_theta_theta`` (default 0.5) or
+                       ``-seepage_theta``
+=====================  =====================================================================
+
+A combination that contradicts itself (``-seepage_integrator explicit -ts_type cn``, or
+``-ts_type cn -seepage_theta 1``) is refused, as is any other ``-ts_type``, an unknown
+``-seepage_*`` option and an option of the other integrator. Options of each solver:
+:class:`sphpetsc.time.ExplicitSolver`, :class:`sphpetsc.time.ImplicitSolver`.
 """
 
 from __future__ import annotations
 
 from petsc4py import PETSc
 
+from ..app import options
 from ..errors import InputError
 from ..scene.scene import Scene
 from .explicit import ExplicitSolver
 from .implicit import ImplicitSolver
 
-__all__ = ["make_solver", "INTEGRATORS"]
+__all__ = ["make_solver", "INTEGRATORS", "TS_TYPES"]
 
 INTEGRATORS = {"explicit": ExplicitSolver, "implicit": ImplicitSolver}
-_IMPLICIT_TS = ("beuler", "cn", "theta")
+#: -ts_type -> (integrator, theta or None)
+TS_TYPES = {"python": ("explicit", None), "euler": ("explicit", None),
+            "rk": ("explicit", None), "ssp": ("explicit", None),
+            "beuler": ("implicit", 1.0), "cn": ("implicit", 0.5), "theta": ("implicit", None)}
 
 
 def make_solver(scene: Scene, *, integrator: str = "explicit", **kw):
-    """The solver for ``scene``; keyword options go to the solver (command line wins)."""
+    """The solver for ``scene``; keyword options go to the solver (command line wins).
+
+    Raises
+    ------
+    InputError
+        For an unknown or contradictory integrator option, before anything is built.
+    """
     opts = PETSc.Options()
-    name = PETSc.Options("seepage_").getString("integrator", "")
-    if not name:
-        ts_type = opts.getString("ts_type", "")
-        name = "implicit" if ts_type in _IMPLICIT_TS else (
-            "explicit" if ts_type else integrator)
-        if ts_type in _IMPLICIT_TS:
-            del opts["ts_type"]  # the implicit solver steps itself (python TS not needed)
-            if ts_type == "cn" and not opts.hasName("seepage_theta"):
-                kw["theta"] = 0.5
-    if name not in INTEGRATORS:
-        raise InputError(f"unknown integrator {name!r}; valid: {', '.join(INTEGRATORS)}")
+    options.check_unknown()
+    options.check_petsc_types()
+    name = options.get("integrator", integrator, source="the case file")
+    ts_type = opts.getString("ts_type", "") if opts.hasName("ts_type") else ""
+    if ts_type:
+        if ts_type not in TS_TYPES:
+            raise InputError(f"-ts_type {ts_type}: not an integrator of sphpetsc; valid: "
+                             f"{', '.join(TS_TYPES)}")
+        ts_kind, ts_theta = TS_TYPES[ts_type]
+        if options.given("integrator") and name != ts_kind:
+            raise InputError(f"-seepage_integrator {name} contradicts -ts_type {ts_type} "
+                             f"(an {ts_kind} integrator)")
+        name = ts_kind
+        if ts_kind == "implicit":
+            if ts_type == "theta":
+                ts_theta = opts.getReal("ts_theta_theta", 0.5)
+            if options.given("theta") and ts_type != "theta":
+                if abs(options.get("theta") - ts_theta) > 1e-15:
+                    raise InputError(f"-seepage_theta {options.get('theta')} contradicts "
+                                     f"-ts_type {ts_type} (theta = {ts_theta})")
+            kw["theta"] = options.get("theta") if options.given("theta") else ts_theta
+            if not 0.5 <= kw["theta"] <= 1.0:
+                raise InputError(f"-ts_theta_theta {kw['theta']}: valid 0.5 <= theta <= 1")
+            # the implicit solver steps itself (no TS object): the option is consumed here
+            opts.getString("ts_type", "")
+            if ts_type == "theta":
+                opts.getReal("ts_theta_theta", 0.5)
+    options.check_applicable(name)
     cls = INTEGRATORS[name]
     if cls is ExplicitSolver:
-        kw = {k: v for k, v in kw.items() if k not in ("method", "dt0", "dt_max")}
+        for k in ("method", "dt0", "dt_max", "theta"):
+            kw.pop(k, None)
     else:
-        kw = {k: v for k, v in kw.items() if k != "cfl"}
+        kw.pop("cfl", None)
     return cls(scene, **kw)
