@@ -53,7 +53,7 @@ test-fast:
 # the main job on the default embedded case: the paper's Example 1 infiltration column,
 # 5 days, on $(NP) ranks; writes out/demo/{run.h5,run.xdmf,probes.csv,summary.json}
 demo:
-	mpiexec -n $(NP) $(PY) -m mpi4py -m sphpetsc cases/infiltration_1d.py -o out/demo
+	mpiexec -n $(NP) $(PY) -m mpi4py -m sphpetsc cases/infiltration_1d.py -o out/demo --overwrite
 
 # benchmark and validation scripts (minutes to tens of minutes; they rewrite docs/*.md)
 bench:

@@ -45,7 +45,7 @@ def main():
         if a.reuse and (outdir / "summary.json").is_file():
             continue
         vm.OUT.mkdir(parents=True, exist_ok=True)
-        args = [sys.executable, "-m", "sphpetsc", str(vm.CASE), "-o", str(outdir),
+        args = [sys.executable, "-m", "sphpetsc", str(vm.CASE), "-o", str(outdir), "--overwrite",
                 "--dx", "0.06", "--t-end", str(a.t_end), "-seepage_progress", "60", *opts]
         print("running", " ".join(args[1:]), flush=True)
         with open(vm.OUT / f"{key}.log", "w") as log:

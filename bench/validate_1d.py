@@ -45,7 +45,7 @@ def run(case, variant, dx, outdir):
     scene = example1_column(q=CASES[case], dx=dx, output_times=TIMES, name=case)
     sim = ExplicitSolver(scene, **VARIANTS[variant])
     t0 = time.perf_counter()
-    s = sim.run(outdir)
+    s = sim.run(outdir, overwrite=True)
     wall = time.perf_counter() - t0
     r = load(outdir)
     z = r.points[:, 0]

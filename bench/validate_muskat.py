@@ -54,7 +54,7 @@ def run_all(jobs: dict[str, dict], *, reuse: bool, parallel: int = 2) -> None:
         outdir = OUT / key
         if reuse and (outdir / "summary.json").is_file():
             continue
-        args = [sys.executable, "-m", "sphpetsc", str(CASE), "-o", str(outdir),
+        args = [sys.executable, "-m", "sphpetsc", str(CASE), "-o", str(outdir), "--overwrite",
                 "-seepage_progress", "60"]
         for name, value in params.items():
             args += [f"--{name.replace('_', '-')}", str(value)]

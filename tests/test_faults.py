@@ -36,12 +36,13 @@ SCRIPT = ROOT / "tests" / "mpi_scripts" / "partition_scenes.py"
 # ----------------------------------------------------------------------------------------------
 # 1. no collective mismatch: a rank without particles / a material / a boundary / a probe
 # ----------------------------------------------------------------------------------------------
-def _partition_run(tmp_path, name, integrator, n):
+def _partition_run(tmp_path, name, integrator, n, petsc_options=""):
     import os
     import shutil
 
     env = dict(os.environ)
     env.update(MPI_ENV)
+    env["PETSC_OPTIONS"] = petsc_options
     out = tmp_path / f"{name}-{integrator}-{n}.json"
     cmd = [shutil.which("mpiexec"), "-n", str(n), sys.executable, "-m", "mpi4py", str(SCRIPT),
            name, integrator, str(out), str(tmp_path / f"out-{name}-{integrator}-{n}")]
@@ -73,6 +74,20 @@ def test_partition_without_something_finishes_and_equals_one_rank(tmp_path, name
         for key in ("storage_change", "net_inflow", "seepage_out", "runoff"):
             assert abs(r["balance"][key] - one["balance"][key]) <= 1e-12 * max(
                 1.0, abs(one["balance"][key])), key
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("options", [
+    "-seepage_scheme consistent", "-seepage_scheme conservative",
+    "-seepage_scheme espanol-revenga", "-seepage_averaging harmonic",
+    "-seepage_surface_weights scheme"])
+def test_empty_rank_with_every_scheme(tmp_path, options):
+    """Measured before the fix: consistent and conservative hung on 3 ranks with an empty
+    rank (a correction Vec created only where rows had one; a reshape of zero rows)."""
+    one = _partition_run(tmp_path, "two_particles", "explicit", 1, options)
+    r = _partition_run(tmp_path, "two_particles", "explicit", 3, options)
+    assert 0 in r["per_rank"]
+    np.testing.assert_allclose(r["h"], one["h"], rtol=0, atol=1e-12)
 
 
 # ----------------------------------------------------------------------------------------------

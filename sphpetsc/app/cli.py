@@ -213,6 +213,16 @@ def main(argv: list[str] | None = None) -> int:
                     rank=rank, code=EXIT_CODES["petsc"])
     except KeyboardInterrupt:
         return _say("interrupted", rank=rank, code=EXIT_CODES["interrupted"])
+    except Exception:
+        # an error on some ranks only: the others may wait in a collective call forever
+        # (petsc4py's exit-time garbage collection is collective too), so abort the job
+        import traceback
+
+        traceback.print_exc()
+        sys.stderr.flush()
+        if PETSc.COMM_WORLD.size > 1:
+            PETSc.COMM_WORLD.tompi4py().Abort(1)
+        raise
     if summary.get("status") == "interrupted":
         _say(f"interrupted at t = {summary.get('t_final'):g} {summary.get('time_unit', '')}; "
              f"continue with: python -m sphpetsc {case_path} -seepage_restart "

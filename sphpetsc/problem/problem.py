@@ -281,7 +281,7 @@ class SeepageProblem:
         return st
 
     def _mirror(self, st: State, Hvec: PETSc.Vec):
-        """Eq. (74): mirror particles take H and k of their soil particle."""
+        """Eq. (74): mirror particles take H and k of their soil particle (collective)."""
         if self._mirror_scatter is None:
             return
         Hvec.getArray()[:] = st.H
@@ -294,7 +294,10 @@ class SeepageProblem:
         st.kr[self.mirror] = self._mirror_buf.getArray(readonly=True)
 
     def divergence(self, st: State, out: PETSc.Vec) -> PETSc.Vec:
-        """∇·(k∇H) (eq. 57/72) of a state, per owned particle (water per volume per time)."""
+        """∇·(k∇H) (eq. 57/72) of a state, per owned particle (water per volume per time).
+
+        Collective (MatMults and the mirror scatter).
+        """
         self._mirror(st, self._H)
         self._H.getArray()[:] = st.H
         self.flux.apply(st, self._H, out)
@@ -320,7 +323,7 @@ class SeepageProblem:
         return self.comm.allreduce(local)
 
     def fixed_exchange_rate(self, st: State) -> float:
-        r"""Water entering the domain through prescribed-head particles per unit time.
+        r"""Water entering the domain through prescribed-head particles per unit time (collective).
 
         The pair fluxes of eq. (57) from prescribed-head particles j into free particles i,
         as the receiving particles see them,
@@ -418,11 +421,12 @@ class SeepageProblem:
         return w
 
     def storage(self, h: np.ndarray) -> float:
-        """Water in the domain (counted particles), per unit width."""
+        """Water in the domain (counted particles), per unit width (collective)."""
         st = self.state(h)
         return self.comm.allreduce(float((self.p.volume * st.water)[self.counted].sum()))
 
     def gradient(self, f: PETSc.Vec, m: int) -> np.ndarray:
+        """Component m of the normalised gradient, eq. (36), at the owned particles (collective)."""
         self.ops.gradient(f, m, self._g)
         return self._g.getArray(readonly=True).copy()
 
@@ -434,6 +438,8 @@ class SeepageProblem:
                   = -\\tfrac12[\\mathbf{k}_i G H + G(\\mathbf{k} H) - H\\, G\\mathbf{k}]_i ,
 
         which balances the flux between i and j (Darcy sign: q points down the head gradient).
+        Collective; which components exist is decided from the materials, the same on every
+        rank (a rank without the anisotropic material still takes part in its MatMults).
         """
         p = self.p
         d = p.dim
@@ -463,7 +469,7 @@ class SeepageProblem:
         :math:`\bar k_{ij} = (k_i + k_j)/2` of eq. (57), i.e. the operator's diagonal per unit
         weight: a dry particle next to a wet one takes the step of the wet pair (with k_i alone
         the first step at a wetting front overshoots). The paper writes k_sat, the saturated
-        bound. Global minimum over free particles.
+        bound. Global minimum over free particles (collective).
         """
         st = self.state(h)
         kk = st.kr * self.kmax_sat
@@ -490,6 +496,8 @@ class SeepageProblem:
         return self.comm.allreduce(local, op=MPI.MIN)
 
     def check_finite(self, h: np.ndarray, step: int, t: float):
+        """Raise :class:`SolverError` on every rank if any rank holds a non-finite head
+        (collective: the decision is an allreduce)."""
         bad = ~np.isfinite(h)
         if self.comm.allreduce(int(bad.sum())):
             i = int(self.p.gid[np.argmax(bad)]) if bad.any() else -1

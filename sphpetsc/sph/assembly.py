@@ -28,6 +28,7 @@ import logging
 import time
 
 import numpy as np
+from mpi4py import MPI
 from petsc4py import PETSc
 
 from ..errors import InputError
@@ -305,9 +306,13 @@ class SPHOperators:
                 del wd
                 self.rowsum[c] = particles.global_vector(
                     np.bincount(pat.row, weights=ow.w, minlength=n))
+                # whether the scheme has a correction term is a global fact: a rank whose
+                # rows all fell back (or that owns no row) must still create the Vecs
+                has_corr = self.comm.allreduce(int(ow.corr is not None), op=MPI.MAX)
+                corr = ow.corr if ow.corr is not None else np.zeros((n, d))
                 self.corr[c] = (
-                    None if ow.corr is None
-                    else [particles.global_vector(ow.corr[:, m]) for m in range(d)]
+                    None if not has_corr
+                    else [particles.global_vector(corr[:, m]) for m in range(d)]
                 )
                 ow.w = ow.corr = None
             del sws, pat

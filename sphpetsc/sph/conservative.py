@@ -89,7 +89,7 @@ def _ghosts(particles, a: np.ndarray) -> np.ndarray:
     """Owned (n, ...) values extended to owned+halo (n_all, ...) by ghost exchanges."""
     n = particles.n_local
     shape = a.shape[1:]
-    flat = a.reshape(n, -1)
+    flat = a.reshape(n, int(np.prod(shape, dtype=np.int64)))  # n may be 0 (a rank without rows)
     g = np.stack([particles.ghost_values(np.ascontiguousarray(flat[:, q]))
                   for q in range(flat.shape[1])], axis=1) if flat.shape[1] else \
         np.zeros((len(particles.x_all) - n, 0))
