@@ -32,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from sphpetsc.app.params import Param, parameters
+from sphpetsc.errors import InputError
 from sphpetsc.sph.generators import ParticleSet, generate
 from sphpetsc.sph.operators import SECOND_DERIVATIVE_SCHEMES
 from sphpetsc.scene.geometry import Domain
@@ -66,7 +67,7 @@ def muskat_particles(particles: str = "lattice", dx: float = 0.06, seed: int = 0
     if particles == "voronoi":
         n = int(round(LENGTH / dx)) * int(round(H1 / dx))
         return generate("voronoi", domain, n=n, seed=seed, max_iter=15)
-    raise ValueError(f"unknown particle set {particles!r}; valid: lattice, voronoi")
+    raise InputError(f"unknown particle set {particles!r}; valid: lattice, voronoi")
 
 
 def muskat_boundaries(pset: ParticleSet, h2: float) -> dict[str, np.ndarray]:
@@ -96,7 +97,7 @@ def muskat_boundaries(pset: ParticleSet, h2: float) -> dict[str, np.ndarray]:
     }
     empty = [name for name, m in masks.items() if not m.any()]
     if empty:
-        raise ValueError(f"no particle on {', '.join(empty)}: for a lattice, L = {LENGTH} m must "
+        raise InputError(f"no particle on {', '.join(empty)}: for a lattice, L = {LENGTH} m must "
                          "be a multiple of dx (e.g. 0.18, 0.09, 0.06, 0.045, 0.03)")
     return masks
 
@@ -106,7 +107,7 @@ def muskat_scene(*, particles: str = "lattice", dx: float = 0.06, h2: float = 0.
                  name: str = "muskat_dam") -> Scene:
     """The Scene of Example 2 (see the module docstring); outputs every ``out_every`` day."""
     if not 0.0 < h2 < H1:
-        raise ValueError(f"tail-water level h2 must lie in (0, {H1}), got {h2}")
+        raise InputError(f"tail-water level h2 must lie in (0, {H1}), got {h2}")
     # ---- Particles ----------------------------------------------------------------------------
     pset = muskat_particles(particles, dx, seed)
     # ---- Soil ---------------------------------------------------------------------------------

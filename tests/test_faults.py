@@ -524,3 +524,21 @@ def test_implicit_direct_use_records_failure_status(tmp_path):
         del opts["snes_max_it"]
     r = load(tmp_path / "o")
     assert r.status == "failed" and not r.complete and not (tmp_path / "o" / ".sphpetsc.lock").exists()
+
+
+def test_restart_of_a_completed_run_is_refused(tmp_path):
+    assert cli([INFIL, *SHORT, "-o", tmp_path / "o"]).returncode == 0
+    p = cli([INFIL, *SHORT, "-seepage_restart", tmp_path / "o"])
+    assert p.returncode == 2 and "has completed: there is nothing to continue" in p.stderr
+
+
+def test_a_collapsing_implicit_step_stops_instead_of_looping(tmp_path):
+    p = cli([INFIL, *SHORT, "-seepage_integrator", "implicit", "-seepage_dt0", "1e-4",
+             "-seepage_dt_min", "1e-3", "-o", tmp_path / "o"])
+    assert p.returncode == 3 and "stalled" in p.stderr, p.stderr
+    assert load(tmp_path / "o").status == "failed"
+
+
+def test_untaggable_spacing_is_a_one_line_refusal(tmp_path):
+    p = cli([MUSKAT, "--dx", "0.035", "-o", tmp_path / "o"])
+    assert p.returncode == 2 and "Traceback" not in p.stderr and "no particle on" in p.stderr

@@ -336,7 +336,9 @@ class SeepageProblem:
         correction of eq. 57 and any pair asymmetry of disordered sets) is not booked here and
         shows up as the balance error.
         """
-        if not self.comm.allreduce(int((self.fixed & ~self.mirror).any())):
+        if getattr(self, "_has_fixed", None) is None:  # a global fact, decided once
+            self._has_fixed = bool(self.comm.allreduce(int((self.fixed & ~self.mirror).any())))
+        if not self._has_fixed:
             return 0.0
         p = self.p
         if getattr(self, "_W_fixed", None) is None:
@@ -396,14 +398,17 @@ class SeepageProblem:
         for idx, upper, key in self.limits():
             lim = upper(t)
             over = h[idx] > lim
-            j = idx[over]
-            w_before = self._water_at(j, h[j])
-            h[j] = lim[over]
-            removed[key] = removed.get(key, 0.0) + float(
-                (V[j] * (w_before - self._water_at(j, h[j]))).sum())
+            removed.setdefault(key, 0.0)
+            if over.any():  # local work only; the reduction below is unconditional
+                j = idx[over]
+                w_before = self._water_at(j, h[j])
+                h[j] = lim[over]
+                removed[key] += float((V[j] * (w_before - self._water_at(j, h[j]))).sum())
         if removed:  # the same keys on every rank (from the scene's conditions)
             keys = sorted(removed)
-            totals = self.comm.allreduce(np.array([removed[k] for k in keys]))
+            local = np.array([removed[k] for k in keys])
+            totals = np.empty_like(local)
+            self.comm.Allreduce(local, totals, op=MPI.SUM)  # buffer form: no pickling
             for k, v in zip(keys, totals):
                 balance[k] += float(v)
         for _, cond, idx in self.bc:

@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import json
 import signal
 import threading
 from pathlib import Path
@@ -88,6 +89,12 @@ def open_run(pb, outdir, *, overwrite, restart, run_info: dict):
         raise InputError(f"cannot restart {rdir} with different settings ({'; '.join(diff)})")
     if point.state.get("kind") not in (None, run_info.get("integrator")):
         raise InputError(f"{rdir} was run with the {point.state.get('kind')} integrator")
+    try:
+        status = json.loads((rdir / "summary.json").read_text()).get("status", "completed")
+    except (OSError, ValueError):
+        status = None
+    if status == "completed":
+        raise InputError(f"the run in {rdir} has completed: there is nothing to continue")
     return rdir, False, point
 
 

@@ -22,6 +22,9 @@ log = logging.getLogger(__name__)
 
 _EV_RATE = PETSc.Log.Event("seepage_rate")
 
+#: steps between two checks for a stop request (SIGINT/SIGTERM/SIGUSR1)
+CHECK_EVERY = 16
+
 options.register("cfl", float, 0.1, "1", "C_CFL of the explicit step, eq. (66); measured on "
                  "Example 1 (dx 0.05): balance error 3e-3 at 0.1, 1.6e-2 at 0.3, unstable at 0.45",
                  valid="0 < value < 0.5 (the paper's range; it recommends 0.1)",
@@ -189,7 +192,10 @@ class ExplicitSolver:
                            self._checkpoint(t, step, wall, state["next_out"]))
             dt = self._next_dt(hh, t, times, state)
             ts_.setTimeStep(dt)
-            if step > steps0 and t < t_end * (1 - 1e-12) and interrupts.requested():
+            # the stop request is checked every CHECK_EVERY steps (a fixed, global schedule:
+            # one allreduce per step would cost ~10 % of a small explicit step)
+            if (step > steps0 and step % CHECK_EVERY == 0 and t < t_end * (1 - 1e-12)
+                    and interrupts.requested()):
                 rec.interrupt(t, hh, self._checkpoint(t, step, wall, state["next_out"]))
                 state["interrupted"] = True
                 ts_.setMaxTime(t)  # TSSolve returns after this monitor
@@ -227,6 +233,11 @@ class ExplicitSolver:
     def _next_dt(self, h, t, times, state) -> float:
         """Eq. (66), never past the next output time."""
         dt = self.pb.stable_dt(h, self.cfl)
+        if dt < 1e-12 * float(times[-1]):
+            raise SolverError(
+                f"the explicit step of eq. (66) fell to dt = {dt:.3g} {self.scene.time_unit} at "
+                f"t = {t:g}: more than 10^12 steps to the end; the scene is stiffer than an "
+                f"explicit method can follow (use -seepage_integrator implicit)")
         if state["next_out"] < len(times):
             dt = min(dt, times[state["next_out"]] - t)
         return max(dt, 1e-300)

@@ -109,6 +109,9 @@ options.register("dh_max", float, math.inf, "m", "reject a step whose largest he
 options.register("theta", float, 1.0, "1", "theta method: 1 backward Euler, 0.5 "
                  "Crank-Nicolson", valid="0.5 <= value <= 1", check=lambda v: 0.5 <= v <= 1,
                  applies="implicit")
+options.register("dt_min", float, None, "T", "smallest time step before the run stops as "
+                 "stalled (default: 1e-12 of the simulated time)", valid="> 0",
+                 check=lambda v: 0 < v < math.inf, applies="implicit")
 options.register("active_set_its", int, 10, "", "re-solves of a step while a seepage face, "
                  "ponding or spring set changes", valid=">= 1", check=lambda v: v >= 1,
                  applies="implicit")
@@ -147,6 +150,7 @@ class ImplicitSolver:
         self.dh_max = options.get("dh_max")
         self.theta = options.get("theta", theta)
         self.active_its = options.get("active_set_its")
+        self.dt_min = options.get("dt_min")
         self.progress_every = options.get("progress")
         # run-level options, checked now rather than at the end of a long run
         self.balance_tol = options.get("balance_tol")
@@ -161,7 +165,8 @@ class ImplicitSolver:
                 "jacobian": self.jacobian, "dt0": self.dt0, "dt_max": self.dt_max,
                 "dt_grow": self.grow, "dt_cut": self.cut, "easy_its": self.easy,
                 "max_retries": self.max_retries, "dh_max": self.dh_max, "theta": self.theta,
-                "active_set_its": self.active_its, "progress": self.progress_every,
+                "active_set_its": self.active_its, "dt_min": self.dt_min,
+                "progress": self.progress_every,
                 **self.pb.option_values()}
 
     def describe(self):
@@ -571,6 +576,12 @@ class ImplicitSolver:
         Returns (h_new, t_new, next dt, stats).
         """
         pb, comm, sc = self.pb, self.comm, self.scene
+        dt_min = self.dt_min if self.dt_min is not None else 1e-12 * float(times[-1])
+        if dt < dt_min:
+            raise SolverError(
+                f"the implicit step fell to dt = {dt:.3g} {sc.time_unit} at t = {t:g} (below "
+                f"-seepage_dt_min {dt_min:.3g}): the run has stalled; see the rejected-step "
+                f"reasons above (-seepage_dh_max, -snes_max_it, another -seepage_method)")
         dt_wanted = dt = min(dt, self.dt_max)
         if next_out < len(times):
             dt = min(dt, times[next_out] - t)  # this step only: dt_wanted is kept
