@@ -112,8 +112,10 @@ class SeepageProblem:
                 p.global_vector(), is_from, self._mirror_buf, None)
         kw = {"keep_geometry": True} if self.averaging == "harmonic" else {}
         kw["surface_candidates"] = movable
+        # an isotropic scene (every k_sat = k I) needs one Laplacian Mat, not one per component
         self.ops = SPHOperators(p, scheme=self.scheme, kernel=self.kernel,
                                 anisotropic=self.needs_off, cut=cut,
+                                laplacian_only=not self.anisotropic,
                                 surface_weights=self.surface_weights,
                                 surface_threshold=self.surface_threshold,
                                 extra_entries=extra, **kw)

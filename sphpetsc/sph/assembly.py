@@ -151,6 +151,19 @@ class SPHOperators:
         Mats); by default it is freed after assembly and ``self.geom`` is ``None``.
     extra_entries : optional (local rows, global columns) added to the shared nonzero pattern
         with zero values (e.g. mirror links of eq. 74 that the implicit Jacobian needs).
+    laplacian_only : an isotropic scene: build one ``W[(0, 0)]`` holding the Laplacian
+        :math:`\sum_m W^{mm}` (and the summed correction moments) instead of one Mat per
+        diagonal component; the flux term then applies k_xx (= k_yy) to it.
+    block_rows : rows per block of the build. Except for the ``conservative`` scheme (one
+        global solve) and ``keep_geometry``, pairs and weights exist only for one block at a
+        time; between the two passes a compact store of (column, r_ji) is kept, 4 + 8d bytes
+        per pair, and the Mats are created one at a time.
+
+    Notes
+    -----
+    Memory (2D, 20 pairs per particle, measured in docs/performance.md): each Mat holds
+    12 bytes per nonzero; the build's peak adds the compact store (20 bytes per pair) and the
+    value arrays of the Mats not yet created.
     """
 
     def __init__(
@@ -167,6 +180,8 @@ class SPHOperators:
         surface_candidates: np.ndarray | None = None,
         keep_geometry: bool = False,
         extra_entries: tuple[np.ndarray, np.ndarray] | None = None,
+        laplacian_only: bool = False,
+        block_rows: int = ops.ROW_BLOCK,
     ):
         if surface_weights not in ("scheme", "plain"):
             raise InputError(f"surface_weights must be 'scheme' or 'plain', got {surface_weights!r}")
@@ -184,26 +199,65 @@ class SPHOperators:
         self.components = all_comps if anisotropic else all_comps[:d]
         self.timings: dict[str, float] = {}
 
+        conservative = scheme == "conservative"
+        # (the conservative scheme keeps one Mat per component: its moment conditions are
+        # per component)
+        self.laplacian_only = bool(laplacian_only) and not conservative
+        if self.laplacian_only and anisotropic:
+            raise InputError("laplacian_only needs an isotropic scene (anisotropic=False)")
+        if self.laplacian_only:
+            self.components = [all_comps[0]]
+        # the conservative scheme solves for all pairs at once; the others are row-local and
+        # are built one block of rows at a time (only one block's temporaries exist)
+        whole = conservative or keep_geometry
+        rows_per_block = max(particles.n_local, 1) if whole else max(1, int(block_rows))
+        n, N = particles.n_local, particles.n_global
+        x_all, v_all, h_all = particles.x_all, particles.volume_all, particles.h_all
+
+        # ---- pass 1: pairs, eq. (68) D_surf, support offsets, a compact pair store ----------
         t0 = time.perf_counter()
+        self.dsurf = np.zeros(n)
+        self.support_offset = np.zeros(n)
+        self.nearest = np.full(n, np.inf)
+        store_col, store_rji, counts, whole_geom = [], [], np.zeros(n, np.int64), None
+        t_kernel = 0.0
         with _EV_PAIRS:
-            geom = ops.find_pairs(
-                particles.x_all, particles.volume_all, particles.h_all, particles.n_local,
-                support=self.kernel.support, order=particles.gid_all,
-            )
-            if cut is not None:
-                geom = _remove_pairs(geom, cut(geom, particles.x_all))
-            #: distance from each owned particle to its nearest neighbour (inf: none)
-            self.nearest = _row_min(geom.r, geom.indptr, geom.n_rows)
+            for s, g in ops.iter_pair_blocks(x_all, v_all, h_all, n,
+                                             support=self.kernel.support,
+                                             order=particles.gid_all, block=rows_per_block):
+                if cut is not None:
+                    g = _remove_pairs(g, cut(_Absolute(g, s), x_all))
+                e = s + g.n_rows
+                tk = time.perf_counter()
+                self.nearest[s:e] = _row_min(g.r, g.indptr, g.n_rows)
+                # eq. (68): D_surf = sum_j V_j W_ij (self included); < threshold: free surface
+                wk = g.Vj * ops._kernel_values(g, self.kernel)
+                self.dsurf[s:e] = g.rowsum(wk) + particles.volume[s:e] * self.kernel.value(
+                    0.0, particles.h[s:e])
+                # kernel-weighted centroid offset |sum_j V_j W_ij r_ji| / (h_i D_surf,i):
+                # 0.25 or more on a truncated (free-surface) support, < 0.15 inside even on
+                # jittered sets
+                c1 = np.stack([g.rowsum(wk * g.rji[:, a]) for a in range(d)], axis=1)
+                self.support_offset[s:e] = np.linalg.norm(c1, axis=1) / (
+                    particles.h[s:e] * self.dsurf[s:e])
+                t_kernel += time.perf_counter() - tk
+                counts[s:e] = np.diff(g.indptr)
+                if whole:
+                    whole_geom = g
+                else:
+                    store_col.append(g.col)
+                    store_rji.append(g.rji)
+                del g, wk, c1
+        indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        if not whole:
+            col_store = np.concatenate(store_col) if store_col else np.zeros(0, np.int32)
+            rji_store = np.concatenate(store_rji) if store_rji else np.zeros((0, d))
+            del store_col, store_rji
+        n_pairs = int(indptr[-1])
         t1 = time.perf_counter()
+
         with _EV_WEIGHTS:
-            # eq. (68): D_surf = sum_j V_j W_ij (self included); < threshold: free surface
-            wk = geom.Vj * ops._kernel_values(geom, self.kernel)
-            self.dsurf = geom.rowsum(wk) + particles.volume * self.kernel.value(0.0, particles.h)
-            # kernel-weighted centroid offset |sum_j V_j W_ij r_ji| / (h_i D_surf,i): 0.25 or
-            # more on a truncated (free-surface) support, < 0.15 inside even on jittered sets
-            c1 = np.stack([geom.rowsum(wk * geom.rji[:, a]) for a in range(d)], axis=1)
-            self.support_offset = np.linalg.norm(c1, axis=1) / (particles.h * self.dsurf)
-            del c1, wk
+            # ---- free surface (eq. 68/72) and the surface band: exchanged flags -------------
             self.free_surface = self.dsurf < surface_threshold
             if surface_offset is not None:
                 # eq. (68) alone flags interior particles of disordered sets, whose D_surf
@@ -211,6 +265,8 @@ class SPHOperators:
                 # then get eq. (72)'s uncorrected weights: a truncated support is also
                 # one-sided
                 self.free_surface &= self.support_offset > surface_offset
+            pair_row = np.repeat(np.arange(n, dtype=np.int64), counts)
+            pair_col = whole_geom.col if whole else col_store
             if surface_candidates is not None:
                 # ``surface_candidates``: the particles that move (not prescribed). A
                 # prescribed particle stays a free-surface particle only if a moving neighbour
@@ -221,103 +277,110 @@ class SPHOperators:
                 trunc_free = movable & (self.dsurf < 0.995)
                 tf_all = np.concatenate(
                     [trunc_free, particles.ghost_values(trunc_free.astype(float)) > 0.5])
-                near = np.bincount(geom.row, weights=tf_all[geom.col], minlength=geom.n_rows) > 0
+                near = np.bincount(pair_row, weights=tf_all[pair_col], minlength=n) > 0
                 self.free_surface &= movable | near
             # the surface band: free-surface particles and their neighbours
             surf_all = np.concatenate(
                 [self.free_surface, particles.ghost_values(self.free_surface.astype(float)) > 0.5])
             band = self.free_surface | (
-                np.bincount(geom.row, weights=surf_all[geom.col], minlength=geom.n_rows) > 0)
+                np.bincount(pair_row, weights=surf_all[pair_col], minlength=n) > 0)
             band_all = np.concatenate([band, particles.ghost_values(band.astype(float)) > 0.5])
-            on = band_all[geom.row] | band_all[geom.col]
-            plain_band = surface_weights == "plain" and self.comm.allreduce(int(on.any()))
-            if not plain_band:
-                del on
+            on_pairs = band_all[pair_row] | band_all[pair_col]
+            del surf_all, band_all, pair_row
+            plain_band = surface_weights == "plain" and bool(
+                self.comm.allreduce(int(on_pairs.any())))
+            touched = (np.bincount(np.repeat(np.arange(n), counts), weights=on_pairs,
+                                   minlength=n) > 0) if plain_band else np.zeros(n, bool)
+            self.uncorrected = touched if plain_band else None
 
+            # ---- pass 2: weights, one block at a time, into the Mat value arrays ------------
             self.report = ops.NormalisationReport()
-            L, gw = ops.normalisation_matrices(geom, self.kernel, self.report)
-            plain = None
-            if plain_band:  # eq. (39) weights (plain kernel gradient), see below
-                plain = ops.second_derivative_weights(
-                    geom, self.kernel, "espanol-revenga", gw=gw, components=self.components)
-            gt = ops.normalised_gradients(geom, L, gw)
-            conservative = scheme == "conservative"
-            if not conservative:
-                del gw
-            gws = ops.gradient_weights(geom, L, None, gt=gt)
-            sws = ops.second_derivative_weights(
-                geom, self.kernel, "lian2021" if conservative else scheme, L=L, gt=gt,
-                report=self.report, components=self.components,
-            )
-            del gt
-            if not conservative:
-                del L
-            if plain_band:
-                # eq. (72) on free-surface particles, with the plain kernel gradient (eq. 39
-                # weights) on every pair that touches the surface band (free-surface particles
-                # and their neighbours, whose normalisations L differ), both ways: V_i w_ij =
-                # V_j w_ji there, so the truncated surface neither gains nor loses water its
-                # neighbours do not see. Rows with such a pair carry no correction term (it is
-                # not pairwise antisymmetric), like eq. (72).
-                touched = np.bincount(geom.row, weights=on, minlength=geom.n_rows) > 0
-                self.uncorrected = touched
+            comps = self.components
+            wanted = all_comps[:d] if self.laplacian_only else comps
+            g_vals = [np.empty(n_pairs) for _ in range(d)]
+            w_vals = [np.empty(n_pairs) for _ in comps]
+            corr = [None for _ in comps]
+            singular, fallback = [], []
+            blocks = [(0, n)] if whole else [(s, min(s + rows_per_block, n))
+                                             for s in range(0, n, rows_per_block)]
+            for s, e in blocks:
+                ps, pe = int(indptr[s]), int(indptr[e])
+                if whole:
+                    g = whole_geom
+                else:
+                    g = ops.make_geometry(x_all, v_all, h_all, s, e,
+                                          np.repeat(np.arange(e - s), counts[s:e]),
+                                          col_store[ps:pe], rji=rji_store[ps:pe])
+                on = on_pairs[ps:pe] if plain_band else None
+                gws, sws, L, gw, rep = _block_weights(g, self.kernel, scheme, wanted, on,
+                                                      touched[s:e] if plain_band else None)
+                singular.append(rep.singular + s)
+                fallback.append(rep.moment_fallback + s)
+                for m in range(d):
+                    g_vals[m][ps:pe] = gws[m].w
+                if self.laplacian_only:  # W = sum_m W^mm, corr = sum_m corr^mm
+                    sws = [_summed(sws)]
+                if conservative:
+                    # symmetric pair coefficients closest to the (band-adjusted) eq. (52)
+                    # ones that keep every fully supported moving row exact for quadratics
+                    # (sphpetsc.sph.conservative); the surface band's eq. (39) pairs start
+                    # symmetric
+                    movable = (np.ones(n, bool) if surface_candidates is None
+                               else np.asarray(surface_candidates, bool))
+                    self.constrained = movable & (self.support_offset < CONSERVATIVE_OFFSET_MAX)
+                    sws = conservative_weights(
+                        particles, g, self.kernel, sws, L, gw, comps,
+                        symmetric_pairs=on if plain_band else None,
+                        constrained=self.constrained, report=self.report)
                 for k, ow in enumerate(sws):
-                    ow.w = np.where(on, plain[k].w, ow.w)
+                    w_vals[k][ps:pe] = ow.w
                     if ow.corr is not None:
-                        ow.corr = np.where(touched[:, None], 0.0, ow.corr)
-                del plain
-            self.constrained = None
-            if conservative:
-                # symmetric pair coefficients closest to the (band-adjusted) eq. (52) ones that
-                # keep every fully supported moving row exact for quadratics
-                # (sphpetsc.sph.conservative); the surface band's eq. (39) pairs start symmetric
-                movable = (np.ones(particles.n_local, bool) if surface_candidates is None
-                           else np.asarray(surface_candidates, bool))
-                self.constrained = movable & (self.support_offset < CONSERVATIVE_OFFSET_MAX)
-                sws = conservative_weights(
-                    particles, geom, self.kernel, sws, L, gw, self.components,
-                    symmetric_pairs=on if plain_band else None,
-                    constrained=self.constrained, report=self.report)
-                del L, gw
-            if plain_band:
-                del on
+                        if corr[k] is None:
+                            corr[k] = np.zeros((n, d))
+                        corr[k][s:e] = ow.corr
+                del gws, sws, L, gw, g
+            if not conservative:
+                self.constrained = None
+            self.report.singular = np.concatenate(singular) if singular else np.zeros(0, int)
+            self.report.moment_fallback = (np.concatenate(fallback) if fallback
+                                           else np.zeros(0, int))
+            self.geom = whole_geom if keep_geometry else None
+            del on_pairs
+            if not whole:
+                del rji_store
         t2 = time.perf_counter()
+
+        # ---- Mats: one pattern, created one at a time -----------------------------------------
         with _EV_ASSEMBLY:
-            n, N = particles.n_local, particles.n_global
-            pat = _Pattern(geom, particles.row_all, extra_entries)
-            n_pairs = len(geom.r)
-            self.geom = geom if keep_geometry else None
-            del geom  # the pattern holds what assembly needs
+            pat = _Pattern(_CSR(indptr, pair_col, n), particles.row_all, extra_entries)
+            del pair_col
+            if not whole:
+                del col_store
             self.G = []
-            for ow in gws:
-                self.G.append(_aij(self.comm, pat.indptr_d, pat.cols_d, pat.with_diagonal(ow.w),
-                                   n, N))
-                ow.w = None
-            del gws
-            self.W = {}
-            self.rowsum = {}
-            self.corr = {}
-            for c, ow in zip(self.components, sws):
+            for m in range(d):
+                self.G.append(_aij(self.comm, pat.indptr_d, pat.cols_d,
+                                   pat.with_diagonal(g_vals[m]), n, N))
+                g_vals[m] = None
+            self.W, self.rowsum, self.corr = {}, {}, {}
+            for k, c in enumerate(comps):
                 # the pattern of G (an explicit zero diagonal): W, G and the implicit
                 # solver's Jacobian share one nonzero pattern, so MatAXPY between them is
                 # SAME_NONZERO_PATTERN (a straight add of value arrays, not a merge)
-                wd = pat.pairs_only(ow.w)
-                self.W[c] = _aij(self.comm, pat.indptr_d, pat.cols_d, wd, n, N)
-                del wd
+                self.W[c] = _aij(self.comm, pat.indptr_d, pat.cols_d, pat.pairs_only(w_vals[k]),
+                                 n, N)
                 self.rowsum[c] = particles.global_vector(
-                    np.bincount(pat.row, weights=ow.w, minlength=n))
+                    np.bincount(pat.row, weights=w_vals[k], minlength=n))
+                w_vals[k] = None
                 # whether the scheme has a correction term is a global fact: a rank whose
                 # rows all fell back (or that owns no row) must still create the Vecs
-                has_corr = self.comm.allreduce(int(ow.corr is not None), op=MPI.MAX)
-                corr = ow.corr if ow.corr is not None else np.zeros((n, d))
-                self.corr[c] = (
-                    None if not has_corr
-                    else [particles.global_vector(corr[:, m]) for m in range(d)]
-                )
-                ow.w = ow.corr = None
-            del sws, pat
+                has_corr = self.comm.allreduce(int(corr[k] is not None), op=MPI.MAX)
+                ck = corr[k] if corr[k] is not None else np.zeros((n, d))
+                self.corr[c] = (None if not has_corr
+                                else [particles.global_vector(ck[:, m]) for m in range(d)])
+            del pat, corr
         t3 = time.perf_counter()
-        self.timings = {"neighbours": t1 - t0, "weights": t2 - t1, "assembly": t3 - t2}
+        self.timings = {"neighbours": t1 - t0 - t_kernel, "weights": t2 - t1 + t_kernel,
+                        "assembly": t3 - t2}
         self._work = [particles.global_vector() for _ in range(5)]
         self._b = [particles.global_vector() for _ in range(d)]
         self._dense = None  # see _fused
@@ -438,6 +501,64 @@ class SPHOperators:
             for A in [X, *Y.values()]:
                 A.destroy()
             self._dense = None
+
+
+class _Absolute:
+    """A block geometry seen with absolute row numbers (what an interface ``cut`` expects)."""
+
+    def __init__(self, geom, start):
+        self.row = geom.row + start
+        self.col = geom.col
+
+
+class _CSR:
+    """The (row, col) structure of all pairs, as :class:`_Pattern` reads it."""
+
+    def __init__(self, indptr, col, n):
+        self.indptr = indptr
+        self.col = col
+        self.n_rows = n
+        self.row = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr))
+
+
+def _summed(weights: list) -> "ops.OperatorWeights":
+    """The sum of several components' weights (the Laplacian = sum of W^mm)."""
+    w = sum(ow.w for ow in weights)
+    corrs = [ow.corr for ow in weights if ow.corr is not None]
+    return ops.OperatorWeights(w, sum(corrs) if corrs else None)
+
+
+def _block_weights(g, kernel, scheme, components, on, touched):
+    """Gradient (eq. 36) and second-derivative weights of one block of rows.
+
+    ``on``/``touched``: the pairs of the surface band and the rows that have one (eq. 72 with
+    the plain kernel gradient both ways on band pairs, no correction on touched rows), or None.
+    Returns (gradient weights, second-derivative weights, L, gw, report).
+    """
+    rep = ops.NormalisationReport()
+    conservative = scheme == "conservative"
+    L, gw = ops.normalisation_matrices(g, kernel, rep)
+    plain = None
+    if on is not None:  # eq. (39) weights (plain kernel gradient)
+        plain = ops.second_derivative_weights(g, kernel, "espanol-revenga", gw=gw,
+                                              components=components)
+    gt = ops.normalised_gradients(g, L, gw)
+    gws = ops.gradient_weights(g, L, None, gt=gt)
+    sws = ops.second_derivative_weights(g, kernel, "lian2021" if conservative else scheme,
+                                        L=L, gt=gt, report=rep, components=components)
+    del gt
+    if on is not None:
+        # eq. (72) on free-surface particles, with the plain kernel gradient (eq. 39 weights)
+        # on every pair that touches the surface band (free-surface particles and their
+        # neighbours, whose normalisations L differ), both ways: V_i w_ij = V_j w_ji there, so
+        # the truncated surface neither gains nor loses water its neighbours do not see. Rows
+        # with such a pair carry no correction term (it is not pairwise antisymmetric), like
+        # eq. (72).
+        for k, ow in enumerate(sws):
+            ow.w = np.where(on, plain[k].w, ow.w)
+            if ow.corr is not None:
+                ow.corr = np.where(touched[:, None], 0.0, ow.corr)
+    return gws, sws, L, gw, rep
 
 
 def _row_min(values: np.ndarray, indptr: np.ndarray, n: int) -> np.ndarray:

@@ -60,6 +60,8 @@ __all__ = [
     "components",
     "validate_particles",
     "find_pairs",
+    "iter_pair_blocks",
+    "make_geometry",
     "normalisation_matrices",
     "normalised_gradients",
     "gradient_weights",
@@ -189,7 +191,7 @@ class PairGeometry:
         )
 
 
-def find_pairs(
+def iter_pair_blocks(
     x_all: np.ndarray,
     v_all: np.ndarray,
     h_all: np.ndarray,
@@ -197,32 +199,35 @@ def find_pairs(
     *,
     support: float = 2.0,
     order: np.ndarray | None = None,
-) -> PairGeometry:
-    """Neighbour pairs of the first ``n_rows`` particles of ``x_all`` (cKDTree).
+    block: int = ROW_BLOCK,
+):
+    r"""Neighbour pairs of the first ``n_rows`` particles, one block of rows at a time.
 
-    A pair (i, j), j ≠ i, is kept when :math:`r_{ij} < \\text{support} \\cdot h_{ij}` with
-    :math:`h_{ij} = (h_i + h_j)/2`.
-
-    Parameters
-    ----------
-    order : (n_all,) int, optional
-        A global key (e.g. the particle's global id) used to sort each row's neighbours, so
-        sums over j run in the same order whatever the partition (bitwise-stable weights).
+    Yields ``(start, geom)``: the pairs of rows ``start .. start + geom.n_rows - 1`` as a
+    :class:`PairGeometry` whose ``row`` is relative to ``start`` (``col`` indexes ``x_all``).
+    A pair (i, j), j ≠ i, is kept when :math:`r_{ij} < \text{support} \cdot h_{ij}`,
+    :math:`h_{ij} = (h_i + h_j)/2`; each row's neighbours are sorted by the ``order`` key (e.g.
+    the global id), so sums over j run in the same order whatever the partition.
+    Only one block's candidates exist at a time (with the tree of all points).
     """
     x_all = np.asarray(x_all, dtype=float)
     dim = x_all.shape[1]
     n_all = len(x_all)
+    v_all = np.asarray(v_all, dtype=float)
+    h_all = np.asarray(h_all, dtype=float)
+    idx_t = np.int32 if n_all < 2**31 else np.int64
+    if n_rows == 0:  # a rank without particles still yields one (empty) block
+        yield 0, make_geometry(x_all, v_all, h_all, 0, 0, np.zeros(0, np.int64),
+                               np.zeros(0, idx_t), rji=np.zeros((0, dim)))
+        return
     rmax = support * float(h_all.max()) if len(h_all) else 0.0
     t_all = cKDTree(x_all)
-    idx_t = np.int32 if n_all < 2**31 else np.int64
     key_all = np.arange(n_all, dtype=np.int64) if order is None else np.asarray(order)
-    # rows in blocks: the candidate list (and cKDTree's own buffers) of one block at a time;
-    # each block's pairs sorted by (row, key) as one int64 key (a stable sort gives lexsort's
-    # permutation), the kept pairs gathered once through the composed index
-    parts: dict[str, list] = {"row": [], "col": [], "r": [], "hij": []}
-    block = max(1, ROW_BLOCK)
-    for s in range(0, n_rows, block):
+    block = max(1, int(block))
+    for s in range(0, max(n_rows, 1), block):
         e = min(s + block, n_rows)
+        if e <= s:
+            break
         t_rows = t_all if (s, e) == (0, n_all) else cKDTree(x_all[s:e])
         rec = t_rows.sparse_distance_matrix(t_all, rmax, output_type="ndarray")
         i, j = rec["i"] + s, rec["j"]
@@ -245,35 +250,70 @@ def find_pairs(
             perm = np.lexsort((key2, ii))
         del key2
         sel = keep[perm]
-        parts["row"].append(ii[perm])
-        del ii, perm, keep
-        parts["col"].append(j[sel].astype(idx_t))
-        parts["r"].append(rec["v"][sel])
-        parts["hij"].append(hij[sel])
-        del rec, i, j, sel, hij
+        row = ii[perm] - s
+        col = j[sel].astype(idx_t)
+        r = rec["v"][sel]
+        del rec, i, j, ii, perm, keep
+        yield s, make_geometry(x_all, v_all, h_all, s, e, row, col, r=r, hij=hij[sel])
 
-    def joined(name, dtype):
+
+def make_geometry(x_all, v_all, h_all, start: int, stop: int, row, col, *, r=None, hij=None,
+                  rji=None) -> "PairGeometry":
+    """A :class:`PairGeometry` of rows ``start..stop-1`` from (row relative, col) arrays.
+
+    The derived per-pair quantities (r_ji, r, V_j, h_ij) are recomputed from the particle
+    arrays when not given, so a compact (col, r_ji) store is enough to rebuild a block.
+    """
+    dim = x_all.shape[1]
+    row = np.asarray(row, dtype=np.int64)
+    if rji is None:
+        rji = np.empty((len(row), dim))
+        for a in range(dim):
+            xa = np.ascontiguousarray(x_all[:, a])
+            rji[:, a] = xa[col] - xa[row + start]
+    if r is None:
+        r = np.sqrt(np.einsum("pa,pa->p", rji, rji))
+    h_row = h_all[start:stop]
+    if hij is None:
+        hij = 0.5 * (h_row[row] + h_all[col])
+    return PairGeometry(dim=dim, n_rows=stop - start, n_all=len(x_all), row=row, col=col,
+                        rji=rji, r=r, Vj=v_all[col], hij=hij, h_row=h_row)
+
+
+def find_pairs(
+    x_all: np.ndarray,
+    v_all: np.ndarray,
+    h_all: np.ndarray,
+    n_rows: int,
+    *,
+    support: float = 2.0,
+    order: np.ndarray | None = None,
+) -> PairGeometry:
+    """Neighbour pairs of the first ``n_rows`` particles of ``x_all`` (cKDTree), all at once.
+
+    See :func:`iter_pair_blocks`; this concatenates its blocks.
+    """
+    x_all = np.asarray(x_all, dtype=float)
+    parts: dict[str, list] = {"row": [], "col": [], "r": [], "hij": [], "rji": []}
+    for s, g in iter_pair_blocks(x_all, v_all, h_all, n_rows, support=support, order=order):
+        parts["row"].append(g.row + s)
+        parts["col"].append(g.col)
+        parts["r"].append(g.r)
+        parts["hij"].append(g.hij)
+        parts["rji"].append(g.rji)
+    dim = x_all.shape[1]
+    idx_t = np.int32 if len(x_all) < 2**31 else np.int64
+
+    def joined(name, dtype, shape=(0,)):
         chunks = parts.pop(name)
-        return np.concatenate(chunks) if chunks else np.zeros(0, dtype)
+        return np.concatenate(chunks) if chunks else np.zeros(shape, dtype)
 
     row = joined("row", np.int64)
     col = joined("col", idx_t)
-    r = joined("r", float)
-    hij = joined("hij", float)
-    rji = np.empty((len(row), dim))
-    for a in range(dim):
-        xa = np.ascontiguousarray(x_all[:, a])
-        rji[:, a] = xa[col] - xa[row]
     return PairGeometry(
-        dim=dim,
-        n_rows=n_rows,
-        n_all=n_all,
-        row=row,
-        col=col,
-        rji=rji,
-        r=r,
-        Vj=np.asarray(v_all, dtype=float)[col],
-        hij=hij,
+        dim=dim, n_rows=n_rows, n_all=len(x_all), row=row, col=col,
+        rji=joined("rji", float, (0, dim)), r=joined("r", float),
+        Vj=np.asarray(v_all, dtype=float)[col], hij=joined("hij", float),
         h_row=np.asarray(h_all, dtype=float)[:n_rows],
     )
 
