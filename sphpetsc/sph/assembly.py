@@ -54,6 +54,37 @@ def csr_to_petsc(comm, csr, col_global: np.ndarray, n_local: int, n_global: int)
     return _aij(comm, indptr, cols, csr.data, n_local, n_global)
 
 
+def release_freed_memory() -> None:
+    """Give memory freed by numpy back to the operating system (glibc ``malloc_trim``).
+
+    The per-block temporaries (a few MB each) come from the heap, and glibc keeps freed heap
+    pages; the Mats and large arrays that follow are mapped separately and cannot reuse them,
+    so without this the resident set carries the freed blocks to the end of the set-up
+    (measured at 10^6 particles: about 400 MB). A no-op where glibc is not the allocator.
+    """
+    if _LIBC[0] is None:
+        try:
+            import ctypes
+
+            lib = ctypes.CDLL("libc.so.6")
+            _LIBC[0] = lib if hasattr(lib, "malloc_trim") else False
+        except OSError:
+            _LIBC[0] = False
+    if _LIBC[0]:
+        _LIBC[0].malloc_trim(0)
+
+
+_LIBC = [None]
+
+
+def _preallocated(comm, indptr_d, cols_d, n_local: int, n_global: int) -> PETSc.Mat:
+    """An MPIAIJ Mat with the pattern's nonzeros allocated (and holding zeros)."""
+    A = PETSc.Mat().createAIJ(size=((n_local, n_global), (n_local, n_global)), comm=comm)
+    A.setPreallocationCSR((indptr_d, cols_d))
+    A.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
+    return A
+
+
 def _aij(comm, indptr, cols, data, n_local: int, n_global: int) -> PETSc.Mat:
     """An assembled MPIAIJ Mat from local-row CSR arrays with global column indices."""
     A = PETSc.Mat().createAIJ(
@@ -71,64 +102,53 @@ def _aij(comm, indptr, cols, data, n_local: int, n_global: int) -> PETSc.Mat:
 CONSERVATIVE_OFFSET_MAX = 0.2
 
 
-class _Pattern:
-    """The nonzero pattern all operator Mats share, built once (global column indices).
+def _pattern(indptr, col_local, row_all, n: int, extra=None):
+    """The nonzero pattern all operator Mats share: (indptr_d, cols_d), PetscInt, global cols.
 
-    Each row holds its diagonal first, then its pairs, then any ``extra`` entries (global
-    columns that are not pairs, e.g. the soil particle an eq. (74) mirror particle copies,
-    which may lie beyond the kernel support); W and G store zeros on the diagonal/extras
-    they do not use, so W, G and the implicit Jacobian share one pattern (MatAXPY with
-    SAME_NONZERO_PATTERN). :meth:`with_diagonal` puts values on it.
+    Each row holds its diagonal first, then its pairs (in the order of the pair store), then
+    any ``extra`` entries (local row, global column) that are not pairs or the diagonal, e.g.
+    the soil particle an eq. (74) mirror particle copies, which may lie beyond the kernel
+    support. W stores zeros on its diagonal and the extras, G on the extras, so W, G and the
+    implicit Jacobian share one pattern (MatAXPY with SAME_NONZERO_PATTERN).
     """
+    it = PETSc.IntType
+    row_all = np.asarray(row_all)
+    counts = np.diff(indptr)
+    cols = row_all[col_local].astype(it)
+    diag = row_all[:n].astype(it)
+    if extra is not None and len(extra[0]):
+        e_row, e_col = (np.asarray(a) for a in extra)
+        e_col = e_col.astype(it)
+        rows = np.repeat(np.arange(n, dtype=np.int64), counts)
+        base = int(row_all.max(initial=0)) + 2
+        have = np.concatenate([rows * base + cols, np.arange(n, dtype=np.int64) * base + diag])
+        new = ~np.isin(e_row.astype(np.int64) * base + e_col, have)
+        e_row, e_col = e_row[new], e_col[new]
+        order = np.argsort(e_row, kind="stable")
+        e_row, e_col = e_row[order], e_col[order]
+        del rows, have
+    else:
+        e_row, e_col = np.zeros(0, np.int64), np.zeros(0, it)
+    n_extra = np.bincount(e_row, minlength=n)
+    indptr_d = np.concatenate([[0], np.cumsum(1 + counts + n_extra)]).astype(it)
+    # insert the diagonal before each row's pairs, the extras after them
+    cols_d = np.insert(cols, np.asarray(indptr[:-1]), diag)
+    del cols
+    if len(e_row):
+        row_end = np.asarray(indptr[1:]) + np.arange(1, n + 1)  # in cols_d, after the diagonals
+        cols_d = np.insert(cols_d, row_end[e_row], e_col)
+    return indptr_d, cols_d.astype(it, copy=False)
 
-    def __init__(self, geom: ops.PairGeometry, row_all: np.ndarray, extra=None):
-        n = geom.n_rows
-        it = PETSc.IntType
-        row_all = np.asarray(row_all).astype(it)
-        self.n = n
-        self.row = geom.row
-        cols = row_all[geom.col]
-        n_pair = np.diff(geom.indptr)
-        if extra is None:
-            e_row, e_col = np.zeros(0, np.int64), np.zeros(0, it)
-        else:
-            e_row, e_col = (np.asarray(a) for a in extra)
-            e_col = e_col.astype(it)
-            # drop extras that are already pairs or the diagonal
-            key = lambda r, c: r.astype(np.int64) * (int(row_all.max(initial=0)) + 2) + c  # noqa: E731
-            have = np.concatenate([key(geom.row, cols), key(np.arange(n), row_all[:n])])
-            new = ~np.isin(key(e_row, e_col), have)
-            e_row, e_col = e_row[new], e_col[new]
-            order = np.argsort(e_row, kind="stable")
-            e_row, e_col = e_row[order], e_col[order]
-        n_extra = np.bincount(e_row, minlength=n)
-        per_row = 1 + n_pair + n_extra
-        self.indptr_d = np.concatenate([[0], np.cumsum(per_row)]).astype(it)
-        start = self.indptr_d[:-1]
-        self.diag = start
-        # slot of pair k (row r, its j-th pair): start[r] + 1 + j
-        j_in_row = np.arange(len(cols)) - np.repeat(geom.indptr[:-1], n_pair)
-        self.pairs = (start[geom.row] + 1 + j_in_row).astype(np.int64)
-        e_first = np.concatenate([[0], np.cumsum(n_extra)])[:-1]
-        e_j = np.arange(len(e_row)) - np.repeat(e_first, n_extra)
-        self.extras = (start[e_row] + 1 + n_pair[e_row] + e_j).astype(np.int64)
-        self.cols_d = np.empty(int(self.indptr_d[-1]), dtype=it)
-        self.cols_d[self.diag] = row_all[:n]
-        self.cols_d[self.pairs] = cols
-        self.cols_d[self.extras] = e_col
 
-    def with_diagonal(self, w: np.ndarray) -> np.ndarray:
-        """Values on the pattern: w on the pairs, -sum_j w_ij on the diagonal, 0 on extras."""
-        v = np.zeros(len(self.cols_d))
-        v[self.pairs] = w
-        v[self.diag] = -np.bincount(self.row, weights=w, minlength=self.n)
-        return v
-
-    def pairs_only(self, w: np.ndarray) -> np.ndarray:
-        """Values on the pattern: w on the pairs, 0 on the diagonal and the extras."""
-        v = np.zeros(len(self.cols_d))
-        v[self.pairs] = w
-        return v
+def _row_any(flags: np.ndarray, indptr: np.ndarray) -> np.ndarray:
+    """Per CSR row: is any pair flag set (False for an empty row)."""
+    n = len(indptr) - 1
+    out = np.zeros(n, bool)
+    counts = np.diff(indptr)
+    rows = np.flatnonzero(counts)
+    if rows.size:
+        out[rows] = np.logical_or.reduceat(np.asarray(flags, bool), np.asarray(indptr[:-1])[rows])
+    return out
 
 
 class SPHOperators:
@@ -156,14 +176,16 @@ class SPHOperators:
         diagonal component; the flux term then applies k_xx (= k_yy) to it.
     block_rows : rows per block of the build. Except for the ``conservative`` scheme (one
         global solve) and ``keep_geometry``, pairs and weights exist only for one block at a
-        time; between the two passes a compact store of (column, r_ji) is kept, 4 + 8d bytes
-        per pair, and the Mats are created one at a time.
+        time; between the two passes only the neighbour columns are kept (4 bytes per pair;
+        r_ji is recomputed from the coordinates), and pass 2 writes the weights straight into
+        the preallocated Mats.
 
     Notes
     -----
     Memory (2D, 20 pairs per particle, measured in docs/performance.md): each Mat holds
-    12 bytes per nonzero; the build's peak adds the compact store (20 bytes per pair) and the
-    value arrays of the Mats not yet created.
+    12 bytes per nonzero; the build's peak adds the neighbour store (4 bytes per pair) and one
+    block's temporaries. Measured at 10^6 particles, 1 rank, the isotropic operators
+    (G_x, G_y, W): peak 1.5 KB per particle for the whole process, 0.94 KB retained.
     """
 
     def __init__(
@@ -214,12 +236,12 @@ class SPHOperators:
         n, N = particles.n_local, particles.n_global
         x_all, v_all, h_all = particles.x_all, particles.volume_all, particles.h_all
 
-        # ---- pass 1: pairs, eq. (68) D_surf, support offsets, a compact pair store ----------
+        # ---- pass 1: pairs, eq. (68) D_surf, support offsets, the neighbour store -----------
         t0 = time.perf_counter()
         self.dsurf = np.zeros(n)
         self.support_offset = np.zeros(n)
         self.nearest = np.full(n, np.inf)
-        store_col, store_rji, counts, whole_geom = [], [], np.zeros(n, np.int64), None
+        store_col, counts, whole_geom = [], np.zeros(n, np.int64), None
         t_kernel = 0.0
         with _EV_PAIRS:
             for s, g in ops.iter_pair_blocks(x_all, v_all, h_all, n,
@@ -244,16 +266,15 @@ class SPHOperators:
                 counts[s:e] = np.diff(g.indptr)
                 if whole:
                     whole_geom = g
-                else:
+                else:  # r_ji is recomputed from the coordinates in pass 2 (bitwise the same)
                     store_col.append(g.col)
-                    store_rji.append(g.rji)
                 del g, wk, c1
         indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         if not whole:
             col_store = np.concatenate(store_col) if store_col else np.zeros(0, np.int32)
-            rji_store = np.concatenate(store_rji) if store_rji else np.zeros((0, d))
-            del store_col, store_rji
+            del store_col
         n_pairs = int(indptr[-1])
+        release_freed_memory()  # the blocks' temporaries (see release_freed_memory)
         t1 = time.perf_counter()
 
         with _EV_WEIGHTS:
@@ -265,7 +286,7 @@ class SPHOperators:
                 # then get eq. (72)'s uncorrected weights: a truncated support is also
                 # one-sided
                 self.free_surface &= self.support_offset > surface_offset
-            pair_row = np.repeat(np.arange(n, dtype=np.int64), counts)
+            pair_row = np.repeat(np.arange(n, dtype=np.int32), counts)
             pair_col = whole_geom.col if whole else col_store
             if surface_candidates is not None:
                 # ``surface_candidates``: the particles that move (not prescribed). A
@@ -277,32 +298,39 @@ class SPHOperators:
                 trunc_free = movable & (self.dsurf < 0.995)
                 tf_all = np.concatenate(
                     [trunc_free, particles.ghost_values(trunc_free.astype(float)) > 0.5])
-                near = np.bincount(pair_row, weights=tf_all[pair_col], minlength=n) > 0
+                near = _row_any(tf_all[pair_col], indptr)
                 self.free_surface &= movable | near
             # the surface band: free-surface particles and their neighbours
             surf_all = np.concatenate(
                 [self.free_surface, particles.ghost_values(self.free_surface.astype(float)) > 0.5])
             band = self.free_surface | (
-                np.bincount(pair_row, weights=surf_all[pair_col], minlength=n) > 0)
+                _row_any(surf_all[pair_col], indptr))
             band_all = np.concatenate([band, particles.ghost_values(band.astype(float)) > 0.5])
             on_pairs = band_all[pair_row] | band_all[pair_col]
             del surf_all, band_all, pair_row
             plain_band = surface_weights == "plain" and bool(
                 self.comm.allreduce(int(on_pairs.any())))
-            touched = (np.bincount(np.repeat(np.arange(n), counts), weights=on_pairs,
-                                   minlength=n) > 0) if plain_band else np.zeros(n, bool)
+            touched = _row_any(on_pairs, indptr) if plain_band else np.zeros(n, bool)
             self.uncorrected = touched if plain_band else None
 
-            # ---- pass 2: weights, one block at a time, into the Mat value arrays ------------
-            self.report = ops.NormalisationReport()
+            # ---- the Mats: the shared pattern, preallocated; values filled block by block -----
+            tp = time.perf_counter()
             comps = self.components
+            indptr_d, cols_d = _pattern(indptr, pair_col, particles.row_all, n, extra_entries)
+            mats = [_preallocated(self.comm, indptr_d, cols_d, n, N)
+                    for _ in range(d + len(comps))]
+            del indptr_d, cols_d
+            t_alloc = time.perf_counter() - tp
+
+            # ---- pass 2: weights, one block at a time, straight into the Mats ---------------
+            self.report = ops.NormalisationReport()
             wanted = all_comps[:d] if self.laplacian_only else comps
-            g_vals = [np.empty(n_pairs) for _ in range(d)]
-            w_vals = [np.empty(n_pairs) for _ in comps]
+            rowsum = [np.zeros(n) for _ in comps]
             corr = [None for _ in comps]
             singular, fallback = [], []
             blocks = [(0, n)] if whole else [(s, min(s + rows_per_block, n))
                                              for s in range(0, n, rows_per_block)]
+            rows_global = particles.rows.astype(PETSc.IntType)
             for s, e in blocks:
                 ps, pe = int(indptr[s]), int(indptr[e])
                 if whole:
@@ -310,14 +338,12 @@ class SPHOperators:
                 else:
                     g = ops.make_geometry(x_all, v_all, h_all, s, e,
                                           np.repeat(np.arange(e - s), counts[s:e]),
-                                          col_store[ps:pe], rji=rji_store[ps:pe])
+                                          col_store[ps:pe])
                 on = on_pairs[ps:pe] if plain_band else None
                 gws, sws, L, gw, rep = _block_weights(g, self.kernel, scheme, wanted, on,
                                                       touched[s:e] if plain_band else None)
                 singular.append(rep.singular + s)
                 fallback.append(rep.moment_fallback + s)
-                for m in range(d):
-                    g_vals[m][ps:pe] = gws[m].w
                 if self.laplacian_only:  # W = sum_m W^mm, corr = sum_m corr^mm
                     sws = [_summed(sws)]
                 if conservative:
@@ -332,55 +358,63 @@ class SPHOperators:
                         particles, g, self.kernel, sws, L, gw, comps,
                         symmetric_pairs=on if plain_band else None,
                         constrained=self.constrained, report=self.report)
-                for k, ow in enumerate(sws):
-                    w_vals[k][ps:pe] = ow.w
+                # block CSR with the diagonal first in each row (the pattern's layout)
+                bi = (indptr[s:e + 1] - ps) + np.arange(e - s + 1)
+                bj = np.empty(pe - ps + (e - s), dtype=PETSc.IntType)
+                diag = bi[:-1]
+                offd = np.ones(len(bj), bool)
+                offd[diag] = False
+                bj[diag] = rows_global[s:e]
+                bj[offd] = particles.row_all[g.col]
+                bi = bi.astype(PETSc.IntType)
+                bv = np.empty(len(bj))
+                for m in range(d):  # G: w on the pairs, -sum_j w_ij on the diagonal
+                    bv[offd] = gws[m].w
+                    bv[diag] = -g.rowsum(gws[m].w)
+                    mats[m].setValuesIJV(bi, bj, bv, rowmap=rows_global[s:e])
+                for k, ow in enumerate(sws):  # W: w on the pairs, an explicit zero diagonal
+                    bv[offd] = ow.w
+                    bv[diag] = 0.0
+                    mats[d + k].setValuesIJV(bi, bj, bv, rowmap=rows_global[s:e])
+                    rowsum[k][s:e] = g.rowsum(ow.w)
                     if ow.corr is not None:
                         if corr[k] is None:
                             corr[k] = np.zeros((n, d))
                         corr[k][s:e] = ow.corr
-                del gws, sws, L, gw, g
+                del gws, sws, L, gw, g, bi, bj, bv
             if not conservative:
                 self.constrained = None
             self.report.singular = np.concatenate(singular) if singular else np.zeros(0, int)
             self.report.moment_fallback = (np.concatenate(fallback) if fallback
                                            else np.zeros(0, int))
             self.geom = whole_geom if keep_geometry else None
-            del on_pairs
-            if not whole:
-                del rji_store
-        t2 = time.perf_counter()
-
-        # ---- Mats: one pattern, created one at a time -----------------------------------------
-        with _EV_ASSEMBLY:
-            pat = _Pattern(_CSR(indptr, pair_col, n), particles.row_all, extra_entries)
-            del pair_col
+            del on_pairs, pair_col
             if not whole:
                 del col_store
-            self.G = []
-            for m in range(d):
-                self.G.append(_aij(self.comm, pat.indptr_d, pat.cols_d,
-                                   pat.with_diagonal(g_vals[m]), n, N))
-                g_vals[m] = None
-            self.W, self.rowsum, self.corr = {}, {}, {}
+        t2 = time.perf_counter()
+
+        release_freed_memory()
+        with _EV_ASSEMBLY:
+            for A in mats:
+                A.assemble()
+            self.G = mats[:d]
+            # W, G and the implicit solver's Jacobian share one nonzero pattern (W stores an
+            # explicit zero diagonal), so MatAXPY between them is SAME_NONZERO_PATTERN
+            self.W = dict(zip(comps, mats[d:]))
+            self.rowsum, self.corr = {}, {}
             for k, c in enumerate(comps):
-                # the pattern of G (an explicit zero diagonal): W, G and the implicit
-                # solver's Jacobian share one nonzero pattern, so MatAXPY between them is
-                # SAME_NONZERO_PATTERN (a straight add of value arrays, not a merge)
-                self.W[c] = _aij(self.comm, pat.indptr_d, pat.cols_d, pat.pairs_only(w_vals[k]),
-                                 n, N)
-                self.rowsum[c] = particles.global_vector(
-                    np.bincount(pat.row, weights=w_vals[k], minlength=n))
-                w_vals[k] = None
+                self.rowsum[c] = particles.global_vector(rowsum[k])
                 # whether the scheme has a correction term is a global fact: a rank whose
                 # rows all fell back (or that owns no row) must still create the Vecs
                 has_corr = self.comm.allreduce(int(corr[k] is not None), op=MPI.MAX)
                 ck = corr[k] if corr[k] is not None else np.zeros((n, d))
                 self.corr[c] = (None if not has_corr
                                 else [particles.global_vector(ck[:, m]) for m in range(d)])
-            del pat, corr
+            del corr, rowsum
         t3 = time.perf_counter()
-        self.timings = {"neighbours": t1 - t0 - t_kernel, "weights": t2 - t1 + t_kernel,
-                        "assembly": t3 - t2}
+        self.timings = {"neighbours": t1 - t0 - t_kernel,
+                        "weights": t2 - t1 + t_kernel - t_alloc,
+                        "assembly": t3 - t2 + t_alloc}
         self._work = [particles.global_vector() for _ in range(5)]
         self._b = [particles.global_vector() for _ in range(d)]
         self._dense = None  # see _fused
@@ -509,16 +543,6 @@ class _Absolute:
     def __init__(self, geom, start):
         self.row = geom.row + start
         self.col = geom.col
-
-
-class _CSR:
-    """The (row, col) structure of all pairs, as :class:`_Pattern` reads it."""
-
-    def __init__(self, indptr, col, n):
-        self.indptr = indptr
-        self.col = col
-        self.n_rows = n
-        self.row = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr))
 
 
 def _summed(weights: list) -> "ops.OperatorWeights":
