@@ -37,7 +37,8 @@ from sphpetsc.sph.generators import ParticleSet, generate
 from sphpetsc.sph.operators import SECOND_DERIVATIVE_SCHEMES
 from sphpetsc.scene.geometry import Domain
 from sphpetsc.scene.materials import Material, skeleton_bulk_modulus, storage_coefficient
-from sphpetsc.scene import PrescribedHead, Scene, SeepageFace
+from sphpetsc.scene import (DomainScene, Lattice, PrescribedHead, SeepageFace, Voronoi,
+                            above, below, on)
 from sphpetsc.time import make_solver
 from sphpetsc.scene.soils import from_name
 
@@ -104,25 +105,39 @@ def muskat_boundaries(pset: ParticleSet, h2: float) -> dict[str, np.ndarray]:
 
 def muskat_scene(*, particles: str = "lattice", dx: float = 0.06, h2: float = 0.48,
                  t_end: float = 3.0, out_every: float = 0.05, seed: int = 0,
-                 name: str = "muskat_dam") -> Scene:
-    """The Scene of Example 2 (see the module docstring); outputs every ``out_every`` day."""
+                 name: str = "muskat_dam") -> DomainScene:
+    """The scene of Example 2 (see the module docstring); outputs every ``out_every`` day.
+
+    A :class:`DomainScene`: every rank generates the particles it owns, so the same file
+    runs from a few hundred to millions of particles.
+    """
     if not 0.0 < h2 < H1:
         raise InputError(f"tail-water level h2 must lie in (0, {H1}), got {h2}")
     # ---- Particles ----------------------------------------------------------------------------
-    pset = muskat_particles(particles, dx, seed)
+    domain = Domain.rectangle(0.0, 0.0, LENGTH, H1)
+    if particles == "lattice":
+        spec = Lattice(spacing=dx)
+    elif particles == "voronoi":
+        spec = Voronoi(n=int(round(LENGTH / dx)) * int(round(H1 / dx)), seed=seed, iterations=15)
+    else:
+        raise InputError(f"unknown particle set {particles!r}; valid: lattice, voronoi")
     # ---- Soil ---------------------------------------------------------------------------------
     soil = from_name("van_genuchten_mualem", **SOIL)
     storage = storage_coefficient(K_W, skeleton_bulk_modulus(E, 1.0 / 3.0), POROSITY)
     material = Material(soil=soil, k_sat=K_SAT, porosity=POROSITY, storage=storage, dim=2,
                         k_unit="m/day", name="Table 1, Examples 2/3")
     n_out = max(1, int(round(t_end / out_every)))
-    scene = Scene(points=pset.points, volumes=pset.volumes, h=pset.h, name=name,
-                  boundaries=muskat_boundaries(pset, h2),
-                  initial=lambda x: trial_phreatic_line(x[:, 0], h2) - x[:, 1],
-                  output_times=np.linspace(0.0, t_end, n_out + 1)[1:],
-                  domain=Domain.rectangle(0.0, 0.0, LENGTH, H1))
-    scene.set_material(0, material)
-    # ---- Boundary conditions --------------------------------------------------------------------
+    # ---- Boundary conditions (disjoint: the upstream face wins the corners, the downstream
+    # face is split at the tail water, the crest is the rest of the top) ----------------------
+    right = on("right") & ~on("left")
+    scene = DomainScene(
+        domain=domain, particles=spec, name=name,
+        boundaries={"upstream": on("left"), "downstream_pool": right & below(h2),
+                    "downstream_seepage": right & above(h2),
+                    "crest": on("top") & ~on("left") & ~on("right")},
+        initial=lambda x: trial_phreatic_line(x[:, 0], h2) - x[:, 1],
+        output_times=np.linspace(0.0, t_end, n_out + 1)[1:])
+    scene.set_material("domain", material)
     scene.add_condition("upstream", PrescribedHead(H=H1))
     scene.add_condition("downstream_pool", PrescribedHead(H=h2))
     scene.add_condition("downstream_seepage", SeepageFace(h_max=0.0))

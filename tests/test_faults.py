@@ -541,4 +541,4 @@ def test_a_collapsing_implicit_step_stops_instead_of_looping(tmp_path):
 
 def test_untaggable_spacing_is_a_one_line_refusal(tmp_path):
     p = cli([MUSKAT, "--dx", "0.035", "-o", tmp_path / "o"])
-    assert p.returncode == 2 and "Traceback" not in p.stderr and "no particle on" in p.stderr
+    assert p.returncode == 2 and "Traceback" not in p.stderr and "selects no particles" in p.stderr

@@ -135,8 +135,11 @@ def short_run(tmp_path_factory):
 
 def test_short_run_bounds(short_run):
     case, r, solver = short_run
-    b = case.muskat_boundaries(case.muskat_particles("lattice", 0.18), 0.48)
-    seep = b["downstream_seepage"] | b["crest"]
+    # the seepage-face particles, from the output's own coordinates (rows in gid order)
+    x, z, w = r.points[:, 0], r.points[:, 1], 0.75 * 0.18
+    seep = (((x > case.LENGTH - w) & (z > 0.48)) | (z > case.H1 - w)) & (
+        r.static("prescribed") == 0)
+    assert seep.sum() > 5
     for t in r.times:
         H = r.field("H", float(t))
         h = r.field("h", float(t))

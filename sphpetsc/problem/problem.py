@@ -64,23 +64,24 @@ class SeepageProblem:
 
     def _build(self):
         sc, comm = self.scene, self.comm
-        n = len(sc.points)
-        a, b = comm.rank * n // comm.size, (comm.rank + 1) * n // comm.size
+        # this rank's particles before partitioning: a slice of a Scene's arrays, or a
+        # DomainScene's share generated here (no rank holds all N)
+        local = sc.local_particles(comm)
         names = list(sc.boundaries)
         self.boundary_names = names
-        masks = {**sc.boundaries, **sc.condition_masks()}  # precedence applied
-        tag = np.zeros(n, np.int32)
+        tag = np.zeros(len(local.x), np.int32)
         for bit, name in enumerate(names):
-            tag |= np.asarray(masks[name], bool).astype(np.int32) << bit
+            tag |= np.asarray(local.masks[name], bool).astype(np.int32) << bit
         self.p = p = DistributedParticles(
-            comm, sc.points[a:b], sc.volumes[a:b], sc.h[a:b], region=sc.region[a:b],
-            tag=tag[a:b], gid=np.arange(a, b))
+            comm, local.x, local.volume, local.h, region=local.region, tag=tag,
+            gid=local.gid, link=local.mirror)
+        del local, tag
         mats = sc.materials
         self.needs_off = any(m.needs_off_diagonal for m in mats.values())
         self.anisotropic = any(m.is_anisotropic for m in mats.values())
         cut = None
-        if sc.interfaces is not None:
-            cut = lambda geom, x_all: sc.interfaces(x_all[geom.row], x_all[geom.col])  # noqa
+        if sc.interface_cut is not None:
+            cut = lambda geom, x_all: sc.interface_cut(x_all[geom.row], x_all[geom.col])  # noqa
         # prescribed-head particles are boundary data, not a free surface of the flow: the
         # conservative surface band is built only from free-surface particles that move
         fixed_bits = 0
@@ -88,8 +89,6 @@ class SeepageProblem:
             if isinstance(cond, PrescribedHead):
                 fixed_bits |= 1 << names.index(bname)
         movable = (p.tag & fixed_bits) == 0
-        if sc.mirror is not None:
-            movable &= sc.mirror[p.gid] < 0
         # mirror particles (eq. 74): copy H and k of the linked soil particle each evaluation.
         # The link's global row joins the operators' pattern (the implicit Jacobian couples
         # the two; the third layer of boundary particles lies 3 dx from its soil particle,
@@ -97,9 +96,10 @@ class SeepageProblem:
         self.mirror = np.zeros(p.n_local, bool)
         self._mirror_scatter = None
         extra = None
-        if sc.mirror is not None:
-            link = sc.mirror[p.gid]
+        if p.has_link:
+            link = _resolve_links(p)
             self.mirror = link >= 0
+            movable &= ~self.mirror
             ao = PETSc.AO().createMemoryScalable(p.gid.astype(PETSc.IntType),
                                                  p.rows.astype(PETSc.IntType), comm=comm)
             src_rows = ao.app2petsc(link[self.mirror].astype(PETSc.IntType))
@@ -140,7 +140,7 @@ class SeepageProblem:
         for m in mats.values():
             self.k_component_used |= np.asarray(m.k_sat) != 0.0
         #: the scene has mirror particles somewhere (eq. 74): a global decision
-        self.has_mirror = sc.mirror is not None and bool(np.any(np.asarray(sc.mirror) >= 0))
+        self.has_mirror = bool(comm.allreduce(int(self.mirror.any()), op=MPI.MAX))
         self.retention = Retention(mats, self.region_index) if any(
             m.soil is not None for m in mats.values()) else None
         self.free_surface = self.ops.free_surface
@@ -163,7 +163,47 @@ class SeepageProblem:
         self._g = p.global_vector()
         self.effects = self._effects()
         self.warnings: list[str] = []
+        self._check_boundaries()
         self.discretisation = self._check_discretisation()
+
+    def _check_boundaries(self) -> None:
+        """Collective checks of the boundaries on the distributed particles: each selects
+        some particle, condition boundaries share none (after precedence), probes lie near a
+        particle. A DomainScene can only be checked here; a Scene was checked serially too."""
+        sc, p, comm = self.scene, self.p, self.comm
+        names = self.boundary_names
+        bits = {b: ((p.tag >> names.index(b)) & 1).astype(bool) for b in names}
+        counts = comm.allreduce(np.array([int(bits[b].sum()) for b in names], np.int64))
+        for b, c in zip(names, counts):
+            if c == 0:
+                raise InputError(f"boundary {b!r} selects no particles")
+        cond = list(dict.fromkeys(b for b, _ in sc.conditions))
+        kinds = {b: c.kind for b, c in sc.conditions}
+        for i, a in enumerate(cond):
+            for b in cond[i + 1:]:
+                both = bits[a] & bits[b]
+                total = comm.allreduce(int(both.sum()))
+                if total:
+                    ids = sorted(sum(comm.allgather(p.gid[both][:8].tolist()), []))[:8]
+                    raise InputError(
+                        f"boundaries {a!r} ({kinds[a]}) and {b!r} ({kinds[b]}) share {total} "
+                        f"particle(s) (ids {', '.join(map(str, ids))}); make the selections "
+                        f"disjoint, or say which wins with precedence=({a!r}, {b!r})")
+        if self.has_mirror:  # a global fact: every rank takes the reductions below
+            for b in cond:
+                bad = comm.allreduce(int((bits[b] & self.mirror).sum()))
+                if bad:
+                    raise InputError(f"boundary {b!r} ({kinds[b]}) includes {bad} mirror "
+                                     f"particle(s): eq. (74) particles carry no condition")
+        if sc.probes:
+            from ..io.probes import locate_probes
+
+            loc = locate_probes(comm, p.x, p.gid, np.array(list(sc.probes.values()), float))
+            hmax = comm.allreduce(float(p.h.max()) if p.n_local else 0.0, op=MPI.MAX)
+            for (name, pt), dist in zip(sc.probes.items(), loc.distance):
+                if dist > 2 * hmax:
+                    raise InputError(f"probe {name!r} at {list(pt)} selects no particle "
+                                     f"(nearest is {dist:.3g} away)")
 
     def _check_discretisation(self) -> dict:
         """Collective checks of the particles against the scene's domain (if it has one).
@@ -239,7 +279,7 @@ class SeepageProblem:
             eff.append("off_diagonal_flux")
         if self.comm.allreduce(int(self.free_surface.sum())):
             eff.append("free_surface")
-        if sc.interfaces is not None:
+        if sc.interface_cut is not None:
             eff.append("interface_cut")
         if self.comm.allreduce(int(self.mirror.sum())):
             eff.append("mirror_boundary")
@@ -511,3 +551,24 @@ class SeepageProblem:
             i = self.comm.allreduce(i, op=MPI.MAX)
             raise SolverError(f"non-finite pressure head at step {step}, t = {t:g} "
                               f"{self.scene.time_unit}, particle {i}")
+
+
+def _resolve_links(p: DistributedParticles) -> np.ndarray:
+    """Mirror links as global ids; -2 ("the nearest soil particle") is resolved here from the
+    owned and halo particles (collective)."""
+    from scipy.spatial import cKDTree
+
+    link = p.link.copy()
+    pending = link == -2
+    if not p.comm.allreduce(int(pending.any()), op=MPI.MAX):
+        return link
+    soil_all = np.concatenate([link == -1, p.ghost_values((link == -1).astype(float)) > 0.5])
+    x_all = p.x_all
+    cand = np.flatnonzero(soil_all)
+    if pending.any():
+        if not len(cand):
+            raise InputError("a mirror boundary particle has no soil particle within its "
+                             "kernel support (is the domain thinner than the layers?)")
+        _, k = cKDTree(x_all[cand]).query(p.x[pending])
+        link[pending] = p.gid_all[cand[k]]
+    return link

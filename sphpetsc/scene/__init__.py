@@ -4,8 +4,11 @@ Nothing here discretises or solves; :mod:`sphpetsc.problem` and :mod:`sphpetsc.t
 """
 
 from .conditions import BOUNDARY_CONDITIONS, Flux, PrescribedHead, SeepageFace, Spring
+from .generated import DomainScene, Lattice, MultiRes, Voronoi
 from .initial import constant, equilibrium, hydrostatic_below
 from .scene import Scene
+from .selectors import above, below, everywhere, on, region, where
 
-__all__ = ["Scene", "PrescribedHead", "Flux", "SeepageFace", "Spring", "BOUNDARY_CONDITIONS",
-           "equilibrium", "hydrostatic_below", "constant"]
+__all__ = ["Scene", "DomainScene", "Lattice", "Voronoi", "MultiRes", "PrescribedHead", "Flux",
+           "SeepageFace", "Spring", "BOUNDARY_CONDITIONS", "equilibrium", "hydrostatic_below",
+           "constant", "on", "region", "below", "above", "where", "everywhere"]

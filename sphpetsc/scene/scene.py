@@ -7,7 +7,7 @@ A scene only declares; :class:`sphpetsc.problem.SeepageProblem` discretises it a
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -16,7 +16,10 @@ from ..sph import operators as ops
 from .conditions import BOUNDARY_CONDITIONS
 from .materials import Material
 
-__all__ = ["Scene"]
+if TYPE_CHECKING:
+    from .generated import LocalParticles
+
+__all__ = ["Scene", "check_common"]
 
 
 @dataclass
@@ -165,29 +168,13 @@ class Scene:
             if int(rid) not in self.materials:
                 raise InputError(f"region {int(rid)} "
                                  f"({self.region_names.get(int(rid), 'unnamed')}) has no material")
-        if not self.materials:
-            raise InputError("the scene has no material")
-        units = {m.time_unit for m in self.materials.values()}
-        if len(units) != 1:
-            raise InputError(f"materials use different permeability units: {sorted(units)}")
-        for m in self.materials.values():
-            if m.dim != self.dim:
-                raise InputError(f"material {m.name!r} is {m.dim}D but the scene is {self.dim}D")
+        check_common(self)
         for name, mask in self.boundaries.items():
             mask = np.asarray(mask, bool)
             if mask.shape != (n,):
                 raise InputError(f"boundary {name!r}: mask must have shape ({n},)")
             if not mask.any():
                 raise InputError(f"boundary {name!r} selects no particles")
-        if len(self.boundaries) > 31:
-            raise InputError("at most 31 named boundaries")
-        for bname, cond in self.conditions:
-            if bname not in self.boundaries:
-                raise InputError(f"condition {cond.kind!r} on unknown boundary {bname!r}; "
-                                 f"boundaries: {', '.join(sorted(self.boundaries)) or 'none'}")
-            if getattr(type(cond), "kind", None) not in BOUNDARY_CONDITIONS:
-                raise InputError(f"unknown boundary condition {cond!r}; valid: "
-                                 f"{', '.join(BOUNDARY_CONDITIONS)}")
         if self.mirror is not None:
             if self.mirror.shape != (n,) or self.mirror.max() >= n:
                 raise InputError("mirror must be an (N,) array of particle indices or -1")
@@ -195,30 +182,30 @@ class Scene:
             if np.any(self.mirror[linked] >= 0):
                 raise InputError("a mirror particle must link to a soil particle, not another "
                                  "mirror particle")
-        if self.initial is None:
-            raise InputError("the scene has no initial condition (initial=...)")
-        if self.output_times is None or len(self.output_times) == 0:
-            raise InputError("the scene has no output times")
-        t = np.asarray(self.output_times, float)
-        if not np.all(np.isfinite(t)):
-            raise InputError(f"output times must be finite, got {t.tolist()}")
-        if np.any(np.diff(t) <= 0) or t[0] < 0:
-            raise InputError(f"output times must be non-negative and increasing, got {t}")
-        if t[-1] <= 0:
-            raise InputError(f"the last output time (the end of the run) must be > 0, got {t[-1]}")
-        for bname, cond in self.conditions:
-            check = getattr(cond, "check", None)
-            if check is not None:
-                check(bname)
         self._check_overlaps()
         for pname, pt in self.probes.items():
             pt = np.asarray(pt, float)
-            if pt.shape != (self.dim,):
-                raise InputError(f"probe {pname!r} must be a point of dimension {self.dim}")
             d = np.linalg.norm(self.points - pt, axis=1).min()
             if d > 2 * self.h.max():
                 raise InputError(f"probe {pname!r} at {pt.tolist()} selects no particle "
                                  f"(nearest is {d:.3g} away)")
+
+    def local_particles(self, comm) -> "LocalParticles":
+        """This rank's contiguous slice of the particles (the problem then partitions them)."""
+        from .generated import LocalParticles
+
+        n = len(self.points)
+        a, b = comm.rank * n // comm.size, (comm.rank + 1) * n // comm.size
+        masks = {**self.boundaries, **self.condition_masks()}  # precedence applied
+        return LocalParticles(
+            x=self.points[a:b], volume=self.volumes[a:b], h=self.h[a:b],
+            region=self.region[a:b], gid=np.arange(a, b, dtype=np.int64),
+            masks={k: np.asarray(m, bool)[a:b] for k, m in masks.items()},
+            mirror=None if self.mirror is None else self.mirror[a:b], n_global=n)
+
+    @property
+    def interface_cut(self):
+        return self.interfaces
 
     def _check_overlaps(self):
         """Boundaries with conditions may not share particles (unless :attr:`precedence`)."""
@@ -272,3 +259,58 @@ class Scene:
     def time_unit(self) -> str:
         return next(iter(self.materials.values())).time_unit
 
+
+def check_common(scene, n_regions: int | None = None) -> None:
+    """The checks every kind of scene shares (materials, conditions, initial state, times)."""
+    if not scene.materials:
+        raise InputError("the scene has no material")
+    if n_regions is not None:
+        for rid in range(n_regions):
+            if rid not in scene.materials:
+                raise InputError(f"region {rid} ({scene.region_names.get(rid, 'unnamed')}) has "
+                                 f"no material")
+    units = {m.time_unit for m in scene.materials.values()}
+    if len(units) != 1:
+        raise InputError(f"materials use different permeability units: {sorted(units)}")
+    for m in scene.materials.values():
+        if m.dim != scene.dim:
+            raise InputError(f"material {m.name!r} is {m.dim}D but the scene is {scene.dim}D")
+    if len(scene.boundaries) > 31:
+        raise InputError("at most 31 named boundaries")
+    kinds: dict[str, list[str]] = {}
+    for bname, cond in scene.conditions:
+        if bname not in scene.boundaries:
+            raise InputError(f"condition {cond.kind!r} on unknown boundary {bname!r}; "
+                             f"boundaries: {', '.join(sorted(scene.boundaries)) or 'none'}")
+        if getattr(type(cond), "kind", None) not in BOUNDARY_CONDITIONS:
+            raise InputError(f"unknown boundary condition {cond!r}; valid: "
+                             f"{', '.join(BOUNDARY_CONDITIONS)}")
+        kinds.setdefault(bname, []).append(cond.kind)
+    for bname, ks in kinds.items():
+        if len(ks) > 1:
+            raise InputError(f"boundary {bname!r} has {len(ks)} conditions ({', '.join(ks)}); "
+                             f"give each its own boundary (a flux boundary limits itself with "
+                             f"Flux(ponding=True))")
+    for name in scene.precedence:
+        if name not in scene.boundaries:
+            raise InputError(f"precedence names unknown boundary {name!r}; boundaries: "
+                             f"{', '.join(sorted(scene.boundaries))}")
+    if scene.initial is None:
+        raise InputError("the scene has no initial condition (initial=...)")
+    if scene.output_times is None or len(scene.output_times) == 0:
+        raise InputError("the scene has no output times")
+    t = np.asarray(scene.output_times, float)
+    if not np.all(np.isfinite(t)):
+        raise InputError(f"output times must be finite, got {t.tolist()}")
+    if np.any(np.diff(t) <= 0) or t[0] < 0:
+        raise InputError(f"output times must be non-negative and increasing, got {t}")
+    if t[-1] <= 0:
+        raise InputError(f"the last output time (the end of the run) must be > 0, got {t[-1]}")
+    for bname, cond in scene.conditions:
+        check = getattr(cond, "check", None)
+        if check is not None:
+            check(bname)
+    for pname, pt in scene.probes.items():
+        pt = np.asarray(pt, float)
+        if pt.shape != (scene.dim,) or not np.all(np.isfinite(pt)):
+            raise InputError(f"probe {pname!r} must be a finite point of dimension {scene.dim}")

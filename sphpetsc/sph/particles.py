@@ -149,6 +149,7 @@ class DistributedParticles:
         region=None,
         tag=None,
         gid=None,
+        link=None,
         support: float = 2.0,
         partition: str = "rcb",
     ):
@@ -173,6 +174,10 @@ class DistributedParticles:
         gid = np.arange(first, first + n, dtype=np.int64) if gid is None else np.asarray(
             gid, dtype=np.int64
         )
+        # an optional 64-bit payload that travels with each particle (e.g. the global id of
+        # the soil particle an eq. (74) mirror particle copies); -1 where absent
+        self.has_link = bool(self.comm.allreduce(int(link is not None), op=MPI.MAX))
+        link = np.full(n, -1, np.int64) if link is None else np.asarray(link, dtype=np.int64)
         self._check(x, volumes, h, first)
         if partition == "rcb":
             owners = rcb_owners(self.comm, x)
@@ -180,7 +185,7 @@ class DistributedParticles:
             owners = np.full(n, self.comm.rank, dtype=np.int32)
         else:
             raise InputError(f"unknown partition {partition!r}; valid: rcb, none")
-        self.swarm = self._make_swarm(x, volumes, h, region, tag, gid, owners)
+        self.swarm = self._make_swarm(x, volumes, h, region, tag, gid, owners, link)
         self._read_owned()
         self.halo = self._exchange_halo()
 
@@ -204,7 +209,7 @@ class DistributedParticles:
         if msgs:
             raise InputError(msgs[0])
 
-    def _make_swarm(self, x, v, h, region, tag, gid, owners):
+    def _make_swarm(self, x, v, h, region, tag, gid, owners, link):
         sw = PETSc.DMSwarm().create(comm=self.comm)
         sw.setDimension(self.dim)
         sw.setType(PETSc.DMSwarm.Type.BASIC)
@@ -214,6 +219,8 @@ class DistributedParticles:
         sw.registerField("region", 1, dtype=_INT)
         sw.registerField("tag", 1, dtype=_INT)
         sw.registerField("gid", 2, dtype=_INT)
+        if self.has_link:
+            sw.registerField("link", 2, dtype=_INT)
         sw.finalizeFieldRegister()
         sw.setLocalSizes(len(x), 0)
         self._set(sw, "coor", x.ravel())
@@ -222,6 +229,8 @@ class DistributedParticles:
         self._set(sw, "region", region)
         self._set(sw, "tag", tag)
         self._set(sw, "gid", _split64(gid))
+        if self.has_link:
+            self._set(sw, "link", _split64(link))
         self._set(sw, "DMSwarm_rank", owners)
         sw.migrate(remove_sent_points=True)
         return sw
@@ -252,6 +261,7 @@ class DistributedParticles:
         self.h = self._get("h")[order]
         self.region = self._get("region")[order].astype(np.int32)
         self.tag = self._get("tag")[order].astype(np.int32)
+        self.link = _join64(self._get("link"))[order] if self.has_link else None
         self.n_local = len(self.x)
         self.row_start = self.comm.exscan(self.n_local) or 0
         self.rows = np.arange(self.row_start, self.row_start + self.n_local, dtype=np.int64)

@@ -64,19 +64,11 @@ def add_boundary_layers(
         if not dx > 0:
             raise InputError(f"add_boundary_layers: spacing for {name!r} must be positive")
         for k in range(1, n_layers + 1):
-            offset = (k - 0.5) * dx
-            for line in seg.lines:
-                curve = line.parallel_offset(offset, "right", join_style=1, resolution=16)
-                for piece in _lines(curve):
-                    m = max(1, int(round(piece.length / dx)))
-                    s = (np.arange(m) + 0.5) * piece.length / m
-                    p = np.array([piece.interpolate(si).coords[0] for si in s])
-                    p = p[domain.distance_to_boundary(p) >= offset * (1 - 1e-9)]
-                    p = p[~domain.contains(p)]
-                    pts.append(p)
-                    vol.append(np.full(len(p), dx * dx))
-                    layer.append(np.full(len(p), k))
-                    tag.append(np.full(len(p), domain.boundary_names.index(name)))
+            p = _layer(domain, seg, dx, k)
+            pts.append(p)
+            vol.append(np.full(len(p), dx * dx))
+            layer.append(np.full(len(p), k))
+            tag.append(np.full(len(p), domain.boundary_names.index(name)))
     gp = np.concatenate(pts)
     _, link = tree.query(gp)
     ghosts = GhostParticles(points=gp, volumes=np.concatenate(vol), h=pset.h[link],
@@ -93,3 +85,27 @@ def add_boundary_layers(
     return replace(pset, ghosts=ghosts, params=params)
 
 
+def _layer(domain: Domain, seg, dx: float, k: int) -> np.ndarray:
+    """Layer k of boundary particles outside segment ``seg``: on the curve (k - 1/2) dx
+    outside it, sampled every ≈dx, without points closer than that to the domain."""
+    offset = (k - 0.5) * dx
+    out = []
+    for line in seg.lines:
+        curve = line.parallel_offset(offset, "right", join_style=1, resolution=16)
+        for piece in _lines(curve):
+            m = max(1, int(round(piece.length / dx)))
+            s = (np.arange(m) + 0.5) * piece.length / m
+            p = np.array([piece.interpolate(si).coords[0] for si in s])
+            p = p[domain.distance_to_boundary(p) >= offset * (1 - 1e-9)]
+            p = p[~domain.contains(p)]
+            out.append(p)
+    return np.concatenate(out) if out else np.zeros((0, 2))
+
+
+def layer_points(domain: Domain, name: str, dx: float, n_layers: int = 3):
+    """(points, volumes) of ``n_layers`` layers of boundary particles outside segment ``name``
+    (the geometry of :func:`add_boundary_layers`, without links)."""
+    seg = domain.boundary(name)
+    pts = [_layer(domain, seg, dx, k) for k in range(1, n_layers + 1)]
+    p = np.concatenate(pts) if pts else np.zeros((0, 2))
+    return p, np.full(len(p), dx * dx)

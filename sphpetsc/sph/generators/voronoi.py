@@ -139,6 +139,8 @@ def clipped_voronoi(
     *,
     density: Callable[[np.ndarray], np.ndarray] | None = None,
     mirror_radius: np.ndarray | float | None = None,
+    n_cells: int | None = None,
+    spacing: float | None = None,
 ) -> VoronoiCells:
     """Voronoi cells of ``points`` clipped to ``domain``: areas and (weighted) centroids.
 
@@ -153,6 +155,12 @@ def clipped_voronoi(
     mirror_radius : float or (N,) array, optional
         Points closer than this to a convex-hull edge are mirrored across it
         (default 3·sqrt(area/N)).
+    n_cells : int, optional
+        Only the first ``n_cells`` points get cells; the others only shape them (the halo of
+        a rank's generators in the parallel relaxation). Default: all points.
+    spacing : float, optional
+        Typical spacing, for the default mirror radius and the boundary sampling (default
+        sqrt(area/N), right only when the points fill the whole domain).
 
     Notes
     -----
@@ -165,12 +173,14 @@ def clipped_voronoi(
     of all cells then come from one vectorised pass over signed fan triangles.
     """
     points = np.asarray(points, dtype=float)
-    n = len(points)
-    if n < 3:
-        raise InputError(f"clipped_voronoi: need at least 3 points, got {n}")
-    spacing = np.sqrt(domain.area / n)
+    n_all = len(points)
+    n = n_all if n_cells is None else int(n_cells)
+    if n_all < 3:
+        raise InputError(f"clipped_voronoi: need at least 3 points, got {n_all}")
+    if spacing is None:
+        spacing = np.sqrt(domain.area / n_all)
     radius = 3.0 * spacing if mirror_radius is None else mirror_radius
-    mirrors = _mirror_points(points, domain.hull, np.broadcast_to(radius, (n,)))
+    mirrors = _mirror_points(points, domain.hull, np.broadcast_to(radius, (n_all,)))
     centre = np.array(domain.hull.centroid.coords[0])
     phi = np.linspace(0.0, 2.0 * np.pi, 32, endpoint=False)
     far = centre + 3.0 * domain.diameter * np.column_stack([np.cos(phi), np.sin(phi)])
@@ -210,7 +220,8 @@ def clipped_voronoi(
     cut = np.zeros(n, dtype=bool)
     cut[cell[outside]] = True
     if not domain.is_convex:
-        cut[_cells_on_inner_edges(points, domain, spacing)] = True
+        inner = _cells_on_inner_edges(points, domain, spacing)
+        cut[inner[inner < n]] = True
 
     keep = ~cut[cell]
     e_cell = cell[keep]
