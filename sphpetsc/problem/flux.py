@@ -32,7 +32,12 @@ class FluxTerm:
         return self.kvec
 
     def apply(self, st: State, Hvec: PETSc.Vec, out: PETSc.Vec):
-        self.pb.ops.div_k_grad(self.k_components(st.kr), Hvec, out, correct=self.pb.correct)
+        pb = self.pb
+        if pb.ops.laplacian_only:  # isotropic: W_H H + W [kH, k] (see SPHOperators)
+            kv = self.k_components(st.kr)[pb.ops.components[0]]
+            pb.ops.div_k_grad_isotropic(kv, Hvec, out, pb.correct.getArray(readonly=True))
+            return
+        pb.ops.div_k_grad(self.k_components(st.kr), Hvec, out, correct=pb.correct)
 
 
 class HarmonicFluxTerm(FluxTerm):

@@ -469,6 +469,85 @@ class SPHOperators:
             self._dense = (X, cols(xa), Y, ycols)
         return self._dense
 
+    def laplacian_head_operator(self, correct: np.ndarray) -> PETSc.Mat:
+        r"""The constant Mat :math:`W_H = \tfrac12 W - \sum_{m'} \mathrm{diag}(\chi\,c^{m'})
+        G^{m'}` of an isotropic scene (collective; built once and kept).
+
+        With a scalar permeability the correction term of eq. (57),
+        :math:`-\sum_{m'} k_i c_i^{m'} (\tilde\nabla^{m'} H)_i`, is :math:`-k_i (C H)_i` for a
+        constant C (``correct`` = χ is 0 on the eq. 72 free-surface rows), so it joins the
+        :math:`\tfrac12 k\circ(WH)` term: :math:`\nabla\cdot(k\nabla H) = k\circ(W_H H)
+        - \tfrac12 k\circ H\circ(W1) + \tfrac12 W(kH) - \tfrac12 H\circ(Wk)`. One MatMult
+        of :math:`W_H` and one MatMatMult of W with [kH, k] replace a MatMatMult with three
+        columns and d gradient MatMults.
+        """
+        if not self.laplacian_only:
+            raise InputError("laplacian_head_operator needs laplacian_only=True")
+        if getattr(self, "_WH", None) is None:
+            c = self.components[0]
+            WH = self.W[c].duplicate(copy=True)
+            WH.scale(0.5)
+            if self.corr[c] is not None:
+                T = self.G[0].duplicate(copy=False)
+                s = self.p.global_vector()
+                for m, Gm in enumerate(self.G):
+                    Gm.copy(T, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+                    s.getArray()[:] = np.asarray(correct, float) * self.corr[c][m].getArray(
+                        readonly=True)
+                    T.diagonalScale(s, None)
+                    WH.axpy(-1.0, T, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+                T.destroy()
+                s.destroy()
+            self._WH = WH
+        return self._WH
+
+    def div_k_grad_isotropic(self, k: PETSc.Vec, H: PETSc.Vec, out: PETSc.Vec,
+                             correct: np.ndarray) -> PETSc.Vec:
+        """:math:`\nabla\cdot(k\nabla H)` of an isotropic scene (eq. 57/72) with
+        :meth:`laplacian_head_operator`: one MatMult and one two-column MatMatMult (collective).
+        Same numbers as :meth:`div_k_grad` to round-off."""
+        with _EV_DIVKGRAD:
+            WH = self.laplacian_head_operator(correct)
+            X, (xkh, xk), Y, (ykh, yk) = self._fused2()
+            c = self.components[0]
+            kk = k.getArray(readonly=True)
+            hh = H.getArray(readonly=True)
+            xa = X.getDenseArray()
+            np.multiply(kk, hh, out=xa[:, 0])
+            xa[:, 1] = kk
+            self.W[c].matMult(X, result=Y)  # [W (k H), W k]
+            WH.mult(H, out)
+            ya = Y.getDenseArray()
+            o = out.getArray()
+            tmp, half_r = self._iso_buffers(c)
+            # k (W_H H) - 0.5 k H (W1) + 0.5 W(kH) - 0.5 H (Wk), in place
+            np.multiply(hh, half_r, out=tmp)
+            o -= tmp
+            o *= kk
+            np.multiply(hh, ya[:, 1], out=tmp)
+            np.subtract(ya[:, 0], tmp, out=tmp)
+            tmp *= 0.5
+            o += tmp
+        return out
+
+    def _iso_buffers(self, c):
+        if getattr(self, "_iso_buf", None) is None:
+            self._iso_buf = (np.empty(self.p.n_local),
+                             0.5 * self.rowsum[c].getArray(readonly=True).copy())
+        return self._iso_buf
+
+    def _fused2(self):
+        """Dense N×2 blocks X = [kH, k] and Y = W X for :meth:`div_k_grad_isotropic`."""
+        if getattr(self, "_dense2", None) is None:
+            p = self.p
+            n, N = p.n_local, p.n_global
+            X = PETSc.Mat().createDense(((n, N), (PETSc.DECIDE, 2)), comm=self.comm)
+            X.setUp()
+            X.assemble()
+            Y = self.W[self.components[0]].matMult(X)
+            self._dense2 = (X, (None, None), Y, (None, None))
+        return self._dense2
+
     def div_k_grad(self, k: dict, H: PETSc.Vec, out: PETSc.Vec, *, correct=None) -> PETSc.Vec:
         """:math:`\\nabla\\cdot(\\mathbf{k}\\nabla H)` by eqs. (54)–(57) with arithmetic mean k.
 
@@ -528,6 +607,11 @@ class SPHOperators:
     def destroy(self):
         for A in self.G + list(self.W.values()):
             A.destroy()
+        if getattr(self, "_WH", None) is not None:
+            self._WH.destroy()
+        if getattr(self, "_dense2", None) is not None:
+            self._dense2[0].destroy()
+            self._dense2[2].destroy()
         if self._dense is not None:
             X, xcols, Y, ycols = self._dense
             for v in xcols + [v for vs in ycols.values() for v in vs]:

@@ -84,7 +84,7 @@ L_COND_MAX = 1.0e8
 #: condition number above which the consistent moment system falls back to eq. (52)
 MOMENT_COND_MAX = 1.0e10
 #: rows per block of the neighbour search (bounds its temporaries)
-ROW_BLOCK = 1 << 16
+ROW_BLOCK = 1 << 14
 
 
 def components(dim: int) -> list[tuple[int, int]]:

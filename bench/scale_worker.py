@@ -1,0 +1,204 @@
+"""One large-scale measurement, run under mpiexec by bench/large_scale.py; prints ``JSON {...}``.
+
+    python -m mpi4py bench/scale_worker.py KIND N [options]
+
+KIND ``explicit``: the ponded box as a DomainScene lattice of about N particles, problem set-up
+and ``--steps`` explicit steps; peak RSS per rank after each phase and where the bytes go.
+KIND ``newton``: the same box, ``--steps`` implicit Newton steps of dt = 1e-3 day with the
+PETSc options given after ``--``; SNES/KSP iterations per step and a breakdown of one Newton
+iteration in units of one MatMult of W.
+KIND ``generate``: the parallel Lloyd generator (Voronoi, 15 iterations) for N particles;
+particles per second per core.
+KIND ``output``: write the fields of N particles to HDF5 (``--mpio`` or the serial token
+scheme).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "cases"))
+
+
+def rss_mib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def current_mib() -> float:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * 4096 / 2**20
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("kind")
+    ap.add_argument("n", type=float)
+    ap.add_argument("--steps", type=int, default=20)
+    ap.add_argument("--mpio", action="store_true")
+    ap.add_argument("--out", default=None)
+    args, petsc_args = ap.parse_known_args()
+    petsc_args = [a for a in petsc_args if a != "--"]
+    import petsc4py
+
+    petsc4py.init([sys.argv[0], *petsc_args])
+    import numpy as np
+    from mpi4py import MPI
+    from petsc4py import PETSc
+
+    comm = MPI.COMM_WORLD
+    n = int(args.n)
+    res = {"kind": args.kind, "n_requested": n, "ranks": comm.size}
+    phases = {"start": rss_mib()}
+
+    def mark(name):
+        comm.Barrier()
+        phases[name] = rss_mib()
+
+    if args.kind == "generate":
+        from sphpetsc.scene.geometry import Domain
+        from sphpetsc.sph.generators.parallel import voronoi_local
+
+        dom = Domain.rectangle(0.0, 0.0, 2.0, 1.0)
+        comm.Barrier()
+        t0 = time.perf_counter()
+        x, vol, h, gid, hist = voronoi_local(comm, dom, counts={"domain": n}, seed=7,
+                                             max_iter=15, tol=0.0)
+        comm.Barrier()
+        wall = time.perf_counter() - t0
+        mark("generated")
+        res.update(wall=wall, particles=comm.allreduce(len(x)), history=hist.tolist(),
+                   per_s_per_core=comm.allreduce(len(x)) / wall / comm.size)
+        if args.out:  # gathered for the quality comparison of the bench (not a run path)
+            xs = comm.gather(x)
+            vs = comm.gather(vol)
+            gs = comm.gather(gid)
+            if comm.rank == 0:
+                g = np.concatenate(gs)
+                o = np.argsort(g)
+                np.savez(args.out, x=np.concatenate(xs)[o], v=np.concatenate(vs)[o],
+                         h=np.full(len(g), float(h[0]) if len(h) else 0.0))
+    elif args.kind in ("explicit", "newton", "output"):
+        import ponded_box
+
+        from sphpetsc.problem import SeepageProblem
+        from sphpetsc.time import ExplicitSolver, ImplicitSolver
+
+        dx = 10.0 / round(np.sqrt(n))
+        sc = ponded_box.scene(dx=dx, t_end=1.0, n_out=1)
+        comm.Barrier()
+        t0 = time.perf_counter()
+        pb = SeepageProblem(sc, comm=comm)
+        comm.Barrier()
+        res["setup_wall"] = time.perf_counter() - t0
+        res["setup_timings"] = {k: comm.allreduce(v, op=MPI.MAX)
+                                for k, v in pb.ops.timings.items()}
+        mark("problem")
+        res["particles"] = pb.p.n_global
+        res["pairs_per_particle"] = pb.ops.n_pairs / pb.p.n_global
+        # where the bytes go (this rank; MAX over ranks)
+        mats = pb.ops.G + list(pb.ops.W.values())
+        local = PETSc.Mat.InfoType.LOCAL
+        mat_bytes = sum(A.getInfo(local)["memory"] for A in mats)
+        nz = sum(A.getInfo(local)["nz_allocated"] for A in mats)
+        if mat_bytes == 0:  # PETSc's log of memory is off in optimised builds: 12 B per nonzero
+            mat_bytes = nz * 12.0
+        halo = len(pb.p.halo.gid) * (8 * pb.p.dim + 8 * 5)
+        geometry = pb.p.n_local * (8 * pb.p.dim + 8 * 2 + 4 * 2 + 8)
+        res["bytes"] = {k: comm.allreduce(float(v), op=MPI.MAX) for k, v in {
+            "mats": mat_bytes, "mat_nonzeros": nz, "halo": halo, "particle_arrays": geometry,
+            "rows": pb.p.n_local}.items()}
+        if args.kind == "explicit":
+            sim = ExplicitSolver(pb)
+            h = pb.p.global_vector(pb.initial_head())
+            out = pb.p.global_vector()
+            sim.rate(0.0, h, out)  # the first rate builds the fused dense blocks
+            mark("solver")
+            comm.Barrier()
+            t0 = time.perf_counter()
+            for _ in range(args.steps):
+                sim.rate(0.0, h, out)
+                h.axpy(1e-12, out)
+            comm.Barrier()
+            res["rate_wall"] = (time.perf_counter() - t0) / args.steps
+            W = next(iter(pb.ops.W.values()))
+            y = pb.p.global_vector()
+            comm.Barrier()
+            t0 = time.perf_counter()
+            for _ in range(args.steps):
+                W.mult(h, y)
+            comm.Barrier()
+            res["matmult_wall"] = (time.perf_counter() - t0) / args.steps
+            res["rate_in_matmults"] = res["rate_wall"] / res["matmult_wall"]
+            st = pb.state(h.getArray(readonly=True).copy())
+            Hv = pb.p.global_vector(st.H)
+            comm.Barrier()
+            t0 = time.perf_counter()
+            for _ in range(args.steps):
+                pb.flux.apply(st, Hv, out)
+            comm.Barrier()
+            res["div_wall"] = (time.perf_counter() - t0) / args.steps
+            res["div_in_matmults"] = res["div_wall"] / res["matmult_wall"]
+            mark("steps")
+        elif args.kind == "newton":
+            sim = ImplicitSolver(pb, dt0=1e-3, dt_max=1e-3)
+            sim.grow = 1.0
+            mark("solver")
+            PETSc.Log.begin()
+            t0 = time.perf_counter()
+            s = sim.run(None, t_end=args.steps * 1e-3)
+            res["run_wall"] = time.perf_counter() - t0
+            res.update({k: s[k] for k in ("steps", "rejected_steps", "nonlinear_iterations",
+                                          "linear_iterations", "ksp_type", "pc_type")})
+            res["ksp_per_newton"] = s["linear_iterations"] / max(s["nonlinear_iterations"], 1)
+            W = next(iter(pb.ops.W.values()))
+            h = pb.p.global_vector(sim.h_final)
+            y = pb.p.global_vector()
+            comm.Barrier()
+            t0 = time.perf_counter()
+            for _ in range(20):
+                W.mult(h, y)
+            comm.Barrier()
+            res["matmult_wall"] = (time.perf_counter() - t0) / 20
+            ev = {}
+            for name in ("implicit_residual", "implicit_jacobian", "PCSetUp", "KSPSolve",
+                         "SNESSolve", "MatMult"):
+                try:
+                    info = PETSc.Log.Event(name).getPerfInfo()
+                    ev[name] = {"time": comm.allreduce(info["time"], op=MPI.MAX),
+                                "count": info["count"]}
+                except Exception:  # noqa: BLE001 - an event that never ran
+                    pass
+            res["events"] = ev
+            mark("steps")
+        else:  # output
+            from sphpetsc.io.writer import RunWriter
+
+            p = pb.p
+            w = RunWriter(comm, args.out, gid=p.gid, points=p.x, volumes=p.volume,
+                          region=p.region, time_unit="day")
+            f = {"h": np.zeros(p.n_local), "H": np.zeros(p.n_local), "Sr": np.zeros(p.n_local),
+                 "k": np.zeros(p.n_local), "q": np.zeros((p.n_local, 2))}
+            comm.Barrier()
+            t0 = time.perf_counter()
+            for k in range(args.steps):
+                w.write(float(k), f)
+            comm.Barrier()
+            res["write_wall"] = (time.perf_counter() - t0) / args.steps
+            res["mpio"] = w._mpio
+            w.close({})
+            mark("steps")
+    res["rss_mib"] = {k: comm.allreduce(v, op=MPI.MAX) for k, v in phases.items()}
+    res["rss_mib_per_rank"] = comm.allgather(phases)
+    res["current_mib"] = comm.allreduce(current_mib(), op=MPI.MAX)
+    if comm.rank == 0:
+        print("JSON " + json.dumps(res), flush=True)
+
+
+if __name__ == "__main__":
+    main()
