@@ -12,7 +12,7 @@ export OMPI_MCA_btl_vader_single_copy_mechanism := none
 export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
 
-DEBIAN_PACKAGES := python3-petsc4py python3-mpi4py openmpi-bin python3-scipy python3-h5py \
+DEBIAN_PACKAGES := python3-petsc4py python3-mpi4py openmpi-bin python3-scipy python3-h5py python3-h5py-mpi \
                    python3-matplotlib python3-shapely python3-venv python3-pip
 
 .PHONY: setup system venv test test-fast demo bench lint clean

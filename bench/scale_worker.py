@@ -9,8 +9,7 @@ PETSc options given after ``--``; SNES/KSP iterations per step and a breakdown o
 iteration in units of one MatMult of W.
 KIND ``generate``: the parallel Lloyd generator (Voronoi, 15 iterations) for N particles;
 particles per second per core.
-KIND ``output``: write the fields of N particles to HDF5 (``--mpio`` or the serial token
-scheme).
+KIND ``output``: write the fields of N particles to HDF5 (``--driver mpio|serial``).
 """
 
 from __future__ import annotations
@@ -40,7 +39,7 @@ def main():
     ap.add_argument("kind")
     ap.add_argument("n", type=float)
     ap.add_argument("--steps", type=int, default=20)
-    ap.add_argument("--mpio", action="store_true")
+    ap.add_argument("--driver", default="auto", choices=("auto", "serial", "mpio"))
     ap.add_argument("--out", default=None)
     args, petsc_args = ap.parse_known_args()
     petsc_args = [a for a in petsc_args if a != "--"]
@@ -181,7 +180,7 @@ def main():
 
             p = pb.p
             w = RunWriter(comm, args.out, gid=p.gid, points=p.x, volumes=p.volume,
-                          region=p.region, time_unit="day")
+                          region=p.region, time_unit="day", hdf5_driver=args.driver)
             f = {"h": np.zeros(p.n_local), "H": np.zeros(p.n_local), "Sr": np.zeros(p.n_local),
                  "k": np.zeros(p.n_local), "q": np.zeros((p.n_local, 2))}
             comm.Barrier()

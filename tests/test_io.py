@@ -397,3 +397,31 @@ def test_probes_on_one_and_three_ranks(tmp_path: Path, one_rank_output: Path) ->
             assert np.array_equal(table[name], truth), (outdir, name)
         q = np.load(outdir / "q_at_probes.npy")
         assert np.array_equal(q, case["fields"][-1]["q"][expected])
+
+
+@pytest.mark.mpi
+def test_mpio_and_serial_writes_give_the_same_file(tmp_path: Path) -> None:
+    """With h5py built with MPI (Debian python3-h5py-mpi, installed by make setup) the ranks
+    write collectively through MPI-IO; the token scheme must give the same datasets."""
+    import shutil as _shutil
+
+    from faults import cli
+
+    case = Path(__file__).resolve().parents[1] / "cases" / "muskat_dam.py"
+    outs = {}
+    for driver in ("serial", "mpio"):
+        outs[driver] = tmp_path / driver
+        p = cli([case, "--dx", "0.18", "--t-end", "0.02", "--out-every", "0.01",
+                 "-seepage_balance_tol", "1", "-seepage_hdf5", driver, "-o", outs[driver]], n=2)
+        if driver == "mpio" and p.returncode == 2 and "needs h5py built with MPI" in p.stderr:
+            pytest.skip("h5py without MPI here")
+        assert p.returncode == 0, p.stderr[-2000:]
+        assert io.load(outs[driver]).summary["hdf5_writes"] == driver
+    assert _shutil.which("mpiexec")
+    with h5py.File(outs["serial"] / io.HDF5_NAME, "r") as a, \
+            h5py.File(outs["mpio"] / io.HDF5_NAME, "r") as b:
+        names = []
+        a.visit(lambda n: names.append(n) if isinstance(a[n], h5py.Dataset) else None)
+        assert len(names) > 10
+        for name in names:
+            assert np.array_equal(a[name][...], b[name][...]), name

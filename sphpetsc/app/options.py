@@ -295,6 +295,9 @@ register("restart", str, None, "", "continue the run in this output directory fr
 register("balance_tol", float, 1e-4, "1", "relative water-balance error above which the run "
          "warns and summary.json marks the balance as failed", valid="> 0",
          check=lambda v: 0 < v < math.inf)
+register("hdf5", str, "auto", "", "how ranks write run.h5: auto (MPI-IO when h5py has MPI "
+         "and there are several ranks), serial (ranks take turns), mpio",
+         choices=("auto", "serial", "mpio"))
 register("progress", float, 5.0, "s", "wall seconds between progress lines (0: every step)",
          valid=">= 0", check=lambda v: 0 <= v < math.inf)
 

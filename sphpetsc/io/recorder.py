@@ -123,8 +123,11 @@ class RunRecorder:
         self.directory = OutputDirectory(pb.comm, outdir, overwrite=overwrite,
                                          resume=resume is not None)
         try:
+            from ..app import options
+
             static = dict(gid=p.gid, points=p.x, volumes=p.volume, region=p.region,
                           time_unit=sc.time_unit, attributes=self.run_info,
+                          hdf5_driver=options.get("hdf5"),
                           extra_static={"free_surface": pb.free_surface.astype(np.int8),
                                         "prescribed": (pb.fixed & ~pb.mirror).astype(np.int8)},
                           region_names={int(k): str(v) for k, v in sc.region_names.items()})

@@ -84,6 +84,9 @@ class RunWriter:
     attributes
         Optional JSON-serialisable mapping stored as the root attribute ``run_info`` (the case
         file, its parameters, the solver options: what a restart checks).
+    hdf5_driver
+        ``"auto"``: collective MPI-IO writes when h5py was built with MPI and there is more than
+        one rank, else the serial token scheme; ``"serial"`` / ``"mpio"`` force one.
 
     Notes
     -----
@@ -104,6 +107,7 @@ class RunWriter:
         extra_static: Mapping[str, ArrayLike] | None = None,
         region_names: Mapping[int, str] | None = None,
         attributes: Mapping[str, Any] | None = None,
+        hdf5_driver: str = "auto",
         _resume_step: int | None = None,
     ) -> None:
         if not isinstance(time_unit, str) or not time_unit:
@@ -148,7 +152,15 @@ class RunWriter:
         self._steps: list[tuple[float, dict[str, _Dataset]]] = []
         self._output_seconds = 0.0
         self._closed = False
-        self._mpio = bool(h5py.get_config().mpi) and size > 1
+        if hdf5_driver not in ("auto", "serial", "mpio"):
+            raise InputError(f"hdf5_driver must be auto, serial or mpio, got {hdf5_driver!r}")
+        have_mpi = bool(h5py.get_config().mpi)
+        if hdf5_driver == "mpio" and not have_mpi and size > 1:
+            raise InputError("hdf5_driver 'mpio' needs h5py built with MPI (Debian: "
+                             "python3-h5py-mpi; pip: HDF5_MPI=ON pip install --no-binary=h5py "
+                             "h5py)")
+        #: collective writes through MPI-IO, or the serial token scheme
+        self._mpio = have_mpi and size > 1 and hdf5_driver != "serial"
 
         with _output_event("SPHOutputCreate"):
             if _resume_step is None:
@@ -538,6 +550,7 @@ class RunWriter:
             "output_wall_time": output_seconds,
             "sphpetsc_version": __version__,
             "files": {"hdf5": HDF5_NAME, "xdmf": XDMF_NAME},
+            "hdf5_writes": "mpio" if self._mpio else "serial",
         }
         petsc = sys.modules.get("petsc4py.PETSc")
         if petsc is not None:

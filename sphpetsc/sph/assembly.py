@@ -503,7 +503,7 @@ class SPHOperators:
 
     def div_k_grad_isotropic(self, k: PETSc.Vec, H: PETSc.Vec, out: PETSc.Vec,
                              correct: np.ndarray) -> PETSc.Vec:
-        """:math:`\nabla\cdot(k\nabla H)` of an isotropic scene (eq. 57/72) with
+        r""":math:`\nabla\cdot(k\nabla H)` of an isotropic scene (eq. 57/72) with
         :meth:`laplacian_head_operator`: one MatMult and one two-column MatMatMult (collective).
         Same numbers as :meth:`div_k_grad` to round-off."""
         with _EV_DIVKGRAD:
