@@ -372,7 +372,10 @@ def test_three_ranks_match_one_rank(
                 assert np.array_equal(out.field(name, time), value), (name, time)
     assert parallel.summary["n_ranks"] == 3 and serial.summary["n_ranks"] == 1
     assert parallel.summary["petsc_options"] == {"ts_type": "beuler", "ksp_rtol": "1e-9"}
-    drop = ("n_ranks", "output_wall_time")
+    # the write path is chosen per rank count (collective MPI-IO only where h5py has MPI)
+    assert serial.summary["hdf5_writes"] == "serial"
+    assert parallel.summary["hdf5_writes"] in ("serial", "mpio")
+    drop = ("n_ranks", "output_wall_time", "hdf5_writes")
     assert {k: v for k, v in parallel.summary.items() if k not in drop} == {
         k: v for k, v in serial.summary.items() if k not in drop
     }
