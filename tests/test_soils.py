@@ -61,6 +61,29 @@ def test_derivative_matches_central_difference(soil, value, derivative):
     assert np.all(exact > 0.0)
 
 
+def test_second_derivative_matches_central_difference(soil):
+    """The analytic d2S_r/dh2 (the h-form Newton Jacobian's dC/dh) against differences of
+    dS_r/dh. For g_n < 2 it is capped like dk_r/dh below h_cap, far from these heads."""
+    exact = _check_derivative(soil.dsaturation_dh, soil.d2saturation_dh2, H_TEST, rtol=1e-5)
+    if isinstance(soil, soils.VanGenuchtenMualem):  # dS/dh rises to a peak, then falls
+        assert np.any(exact > 0) and np.any(exact < 0)
+    generic = soils.SoilModel.d2saturation_dh2(soil, H_TEST)  # the numerical default
+    np.testing.assert_allclose(generic, exact, rtol=1e-4, atol=1e-6 * np.abs(exact).max())
+    assert soil.d2saturation_dh2(np.array([0.0, 1.0])).tolist() == [0.0, 0.0]
+
+
+def test_state_fast_paths_agree(soil):
+    """``derivatives=False`` and the all-unsaturated fast path give the same values."""
+    h = np.concatenate([H_TEST, [0.0, 0.5]])
+    full, lean = soil.state(h), soil.state(h, derivatives=False)
+    for a, b in zip(full[:4], lean[:4]):
+        np.testing.assert_array_equal(a, b)
+    dry = soil.state(H_TEST)
+    np.testing.assert_array_equal(dry.relative_permeability, full.relative_permeability[:-2])
+    np.testing.assert_array_equal(dry.drelative_permeability_dh,
+                                  full.drelative_permeability_dh[:-2])
+
+
 def test_state_matches_individual_functions(soil):
     state = soil.state(H_TEST)
     np.testing.assert_array_equal(state.saturation, soil.saturation(H_TEST))

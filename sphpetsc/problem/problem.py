@@ -311,7 +311,7 @@ class SeepageProblem:
         return h
 
     # ---- evaluation -----------------------------------------------------------------------
-    def state(self, h: np.ndarray, *, derivatives: bool = False) -> State:
+    def state(self, h: np.ndarray, *, derivatives: bool = False, second: bool = False) -> State:
         """Constitutive state (k_r, C̃, water content) of the owned particles."""
         n = len(h)
         st = State(h=h, H=h + self.gravity_z, kr=np.ones(n), C=self.Cl.copy(),
@@ -319,7 +319,7 @@ class SeepageProblem:
                    dkr=np.zeros(n) if derivatives else None,
                    dC=np.zeros(n) if derivatives else None)
         if self.retention is not None:
-            self.retention.apply(st, derivatives=derivatives)
+            self.retention.apply(st, derivatives=derivatives, second=second)
         return st
 
     def _mirror(self, st: State, Hvec: PETSc.Vec):

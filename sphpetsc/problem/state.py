@@ -33,18 +33,19 @@ class Retention:
                       for r, idx in region_index.items() if materials[r].soil is not None]
         self.evaluations = 0
 
-    def apply(self, st: State, *, derivatives: bool):
+    def apply(self, st: State, *, derivatives: bool, second: bool = False):
+        """Fill the state; ``derivatives``: dk_r/dh (Newton); ``second``: dC/dh too (only the
+        Newton Jacobian of the h form uses it; the mixed form's storage term is exact)."""
         self.evaluations += 1
         for soil, n, idx in self.parts:
-            s = soil.state(st.h[idx])
+            if not len(idx):
+                continue
+            s = soil.state(st.h[idx], derivatives=derivatives)
             st.kr[idx] = s.relative_permeability
             st.Sr[idx] = s.saturation
             st.C[idx] += n * s.dsaturation_dh
             st.water[idx] += n * s.saturation - n  # relative to the saturated content
             if derivatives:
                 st.dkr[idx] = s.drelative_permeability_dh
-                eps = 1e-7 * np.maximum(1.0, np.abs(st.h[idx]))
-                dS2 = (soil.dsaturation_dh(st.h[idx] + eps)
-                       - soil.dsaturation_dh(st.h[idx] - eps)) / (2 * eps)
-                st.dC[idx] = n * dS2
-
+            if second:
+                st.dC[idx] = n * soil.d2saturation_dh2(st.h[idx])

@@ -145,25 +145,34 @@ class SoilModel:
     def __post_init__(self) -> None:
         _check_saturations(self.S_sat, self.S_res)
 
-    def state(self, h: ArrayLike) -> SoilState:
-        """Evaluate :math:`S_e, S_r, k_r, dS_r/dh, dk_r/dh` at ``h`` in one pass."""
+    def state(self, h: ArrayLike, *, derivatives: bool = True) -> SoilState:
+        """Evaluate :math:`S_e, S_r, k_r, dS_r/dh, dk_r/dh` at ``h`` in one pass
+        (``derivatives=False``: dk_r/dh may be skipped)."""
         raise NotImplementedError
+
+    def d2saturation_dh2(self, h: ArrayLike) -> FloatArray:
+        r""":math:`d^2S_r/dh^2` (1/length²), for the Newton Jacobian of the h form (its
+        :math:`dC/dh`). This default differentiates :meth:`dsaturation_dh` numerically;
+        the built-in models override it analytically."""
+        h_arr = np.asarray(h, dtype=float)
+        eps = 1e-7 * np.maximum(1.0, np.abs(h_arr))
+        return (self.dsaturation_dh(h_arr + eps) - self.dsaturation_dh(h_arr - eps)) / (2 * eps)
 
     def saturation(self, h: ArrayLike) -> FloatArray:
         r"""Degree of saturation :math:`S_r(h) = S_{res} + (S_{sat} - S_{res}) S_e(h)`."""
-        return self.state(h).saturation
+        return self.state(h, derivatives=False).saturation
 
     def effective_saturation(self, h: ArrayLike) -> FloatArray:
         r""":math:`S_e = (S_r - S_{res})/(S_{sat} - S_{res}) \in [0, 1]`."""
-        return self.state(h).effective_saturation
+        return self.state(h, derivatives=False).effective_saturation
 
     def relative_permeability(self, h: ArrayLike) -> FloatArray:
         r""":math:`k_r(h) \in [0, 1]`, so that :math:`\mathbf{k} = k_r \mathbf{k}^{sat}`."""
-        return self.state(h).relative_permeability
+        return self.state(h, derivatives=False).relative_permeability
 
     def dsaturation_dh(self, h: ArrayLike) -> FloatArray:
         r""":math:`dS_r/dh \ge 0` (1/length); the specific moisture is :math:`C_s = n\,dS_r/dh`."""
-        return self.state(h).dsaturation_dh
+        return self.state(h, derivatives=False).dsaturation_dh
 
     def drelative_permeability_dh(self, h: ArrayLike) -> FloatArray:
         r""":math:`dk_r/dh \ge 0` (1/length)."""
@@ -251,16 +260,22 @@ class VanGenuchtenMualem(SoilModel, name="van_genuchten_mualem", aliases=("vgm",
         r""":math:`m = 1 - 1/g_n = -g_c`."""
         return 1.0 - 1.0 / self.g_n
 
-    def _bracket(self, u: FloatArray, L: FloatArray) -> FloatArray:
-        r""":math:`B = 1 - (1 - S_e^{1/m})^m` from :math:`u = \ln x^{g_n}`, :math:`L = \ln(1+x^n)`.
+    @staticmethod
+    def _logs(u: FloatArray) -> tuple[FloatArray, FloatArray]:
+        r""":math:`L = \ln(1 + x^{g_n})` and :math:`\ln(1 - S_e^{1/m}) = \ln[x^{g_n}/(1 +
+        x^{g_n})]` from :math:`u = \ln x^{g_n}`, through one :math:`t = \ln(1 + e^{-|u|})`:
+        :math:`L = \max(u, 0) + t` and :math:`\ln(1 - S_e^{1/m}) = \min(u, 0) - t` (no
+        cancellation, wet or dry)."""
+        t = np.log1p(np.exp(-np.abs(u)))
+        return np.maximum(u, 0.0) + t, np.minimum(u, 0.0) - t
 
-        :math:`\ln(1 - S_e^{1/m}) = \ln[x^{g_n}/(1 + x^{g_n})]` is :math:`u - L` when wet and
-        :math:`-\ln(1 + x^{-g_n})` when dry (no cancellation either way).
-        """
-        log_one_minus_w = np.where(u > 0.0, -np.logaddexp(0.0, -u), u - L)
-        return -np.expm1(self.m * log_one_minus_w)
+    def _bracket(self, u: FloatArray, L: FloatArray | None = None) -> FloatArray:
+        r""":math:`B = 1 - (1 - S_e^{1/m})^m` from :math:`u = \ln x^{g_n}`."""
+        return -np.expm1(self.m * self._logs(u)[1])
 
-    def state(self, h: ArrayLike) -> SoilState:
+    def state(self, h: ArrayLike, *, derivatives: bool = True) -> SoilState:
+        """All five quantities; ``derivatives=False`` skips dk_r/dh (returned as zeros): the
+        explicit rate and the Picard/mixed-form residual need only S, k_r and dS/dh."""
         h_arr, unsaturated = _split(h)
         n, m, l = self.g_n, self.m, self.g_l
         span = self.S_sat - self.S_res
@@ -269,28 +284,35 @@ class VanGenuchtenMualem(SoilModel, name="van_genuchten_mualem", aliases=("vgm",
         k_r = np.ones_like(h_arr)
         dSe = np.zeros_like(h_arr)
         dkr = np.zeros_like(h_arr)
+        # all unsaturated (the common case): no gather/scatter through the mask
+        sel = slice(None) if (h_arr.ndim and unsaturated.all()) else unsaturated
 
-        x = np.clip(-self.g_a * h_arr[unsaturated], _MIN_SCALED_SUCTION, _MAX_SCALED_SUCTION)
+        x = np.clip(-self.g_a * h_arr[sel], _MIN_SCALED_SUCTION, _MAX_SCALED_SUCTION)
         log_x = np.log(x)
         u = n * log_x  # ln x^n
-        L = np.logaddexp(0.0, u)  # ln(1 + x^n)
+        L, lomw = self._logs(u)
         log_Se = -m * L
-        B = self._bracket(u, L)
+        B = -np.expm1(m * lomw)
         log_c = np.log(self.g_a * (n - 1.0))
-        S_e[unsaturated] = np.exp(log_Se)
-        k_r[unsaturated] = np.exp(l * log_Se) * B * B
-        dSe[unsaturated] = np.exp(log_c + m * u - (m + 1.0) * L)
+        Se_u = np.exp(log_Se)
+        S_e[sel] = Se_u
+        k_r[sel] = (np.sqrt(Se_u) if l == 0.5 else np.exp(l * log_Se)) * B * B
+        dSe[sel] = np.exp(log_c + m * u - (m + 1.0) * L)
 
+        if not derivatives:
+            return SoilState(effective_saturation=S_e, saturation=self.S_res + span * S_e,
+                             relative_permeability=k_r, dsaturation_dh=span * dSe,
+                             drelative_permeability_dh=dkr)
         if n < 2.0:  # regularise the unbounded dk_r/dh near saturation
             x_cap = self.g_a * self.h_cap
             log_x = np.maximum(log_x, np.log(x_cap))
             u = n * log_x
-            L = np.logaddexp(0.0, u)
+            L, lomw = self._logs(u)
             log_Se = -m * L
-            B = self._bracket(u, L)
+            B = -np.expm1(m * lomw)
         dSe_over_Se = np.exp(log_c + m * u - (m + 1.0) * L - log_Se)
         dSe_over_x = np.exp(log_c + m * u - log_x - (m + 1.0) * L)
-        dkr[unsaturated] = np.exp(l * log_Se) * B * (l * B * dSe_over_Se + 2.0 * dSe_over_x)
+        dkr[sel] = np.exp(l * log_Se) * B * (l * B * dSe_over_Se + 2.0 * dSe_over_x)
 
         return SoilState(
             effective_saturation=S_e,
@@ -299,6 +321,30 @@ class VanGenuchtenMualem(SoilModel, name="van_genuchten_mualem", aliases=("vgm",
             dsaturation_dh=span * dSe,
             drelative_permeability_dh=dkr,
         )
+
+    def d2saturation_dh2(self, h: ArrayLike) -> FloatArray:
+        r"""Analytic second derivative, 0 for :math:`h \ge 0`:
+
+        .. math::
+            \frac{d^2S_r}{dh^2} = -(S_{sat} - S_{res})\, g_a^2 (g_n - 1)\,x^{g_n-2}
+                (1 + x^{g_n})^{-m-2}\bigl[(g_n - 1) - g_n x^{g_n}\bigr],
+
+        evaluated in logarithms (no overflow when dry); for :math:`g_n < 2` it is unbounded as
+        :math:`h \to 0^-` and is evaluated at :math:`-h_{cap}` there, like dk_r/dh."""
+        h_arr, unsaturated = _split(h)
+        n, m = self.g_n, self.m
+        out = np.zeros_like(h_arr)
+        sel = slice(None) if (h_arr.ndim and unsaturated.all()) else unsaturated
+        x = np.clip(-self.g_a * h_arr[sel], _MIN_SCALED_SUCTION, _MAX_SCALED_SUCTION)
+        log_x = np.log(x)
+        if n < 2.0:
+            log_x = np.maximum(log_x, np.log(self.g_a * self.h_cap))
+        u = n * log_x
+        L, _ = self._logs(u)
+        base = (n - 2.0) * log_x - (m + 2.0) * L
+        c2 = (self.S_sat - self.S_res) * self.g_a * self.g_a * (n - 1.0)
+        out[sel] = -c2 * ((n - 1.0) * np.exp(base) - n * np.exp(base + u))
+        return out
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -333,7 +379,7 @@ class Gardner(SoilModel, name="gardner", aliases=("exponential",)):
         super().__post_init__()
         _positive("alpha", self.alpha)
 
-    def state(self, h: ArrayLike) -> SoilState:
+    def state(self, h: ArrayLike, *, derivatives: bool = True) -> SoilState:
         h_arr, unsat = _split(h)
         e = np.where(unsat, np.exp(self.alpha * np.where(unsat, h_arr, 0.0)), 1.0)
         de = np.where(unsat, self.alpha * e, 0.0)
@@ -345,6 +391,12 @@ class Gardner(SoilModel, name="gardner", aliases=("exponential",)):
             dsaturation_dh=span * de,
             drelative_permeability_dh=de,
         )
+
+    def d2saturation_dh2(self, h: ArrayLike) -> FloatArray:
+        r""":math:`d^2S_r/dh^2 = (S_{sat} - S_{res})\,\alpha^2 e^{\alpha h}` for h < 0, else 0."""
+        h_arr, unsat = _split(h)
+        return np.where(unsat, (self.S_sat - self.S_res) * self.alpha**2
+                        * np.exp(self.alpha * np.where(unsat, h_arr, 0.0)), 0.0)
 
 
 def available_models() -> list[str]:
