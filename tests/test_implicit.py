@@ -158,3 +158,56 @@ def test_theta_out_of_range_is_an_input_error():
     from sphpetsc.errors import InputError
     with pytest.raises(InputError, match="theta"):
         _diffusion_run(0.3, 1e-2)
+
+
+def _small_implicit_scene():
+    x = np.column_stack([np.repeat(np.arange(12), 12), np.tile(np.arange(12), 12)]) / 12 + 1 / 24
+    soil = from_name("van_genuchten_mualem", S_sat=1.0, S_res=0.02, g_a=2.24, g_n=2.286, g_l=0.5)
+    sc = Scene(points=x, volumes=1 / 144, h=1.3 / 12, boundaries={"top": x[:, 1] > 0.95},
+               initial=lambda p: -1 - 0.5 * p[:, 1], output_times=[0.01])
+    sc.set_material(0, Material(soil=soil, k_sat=1.0, porosity=0.36, storage=1e-3, dim=2))
+    return sc
+
+
+def test_large_runs_default_to_gamg_with_sor_smoothing(monkeypatch, tmp_path):
+    """From AMG_FROM particles the default PC is GAMG with SOR smoothing (set as option
+    defaults, removed at the end of the run); below, ILU/block Jacobi; -pc_type wins."""
+    from sphpetsc.time import implicit
+
+    opts = PETSc.Options()
+    small = ImplicitSolver(_small_implicit_scene(), method="newton")
+    assert small.snes.getKSP().getPC().getType() in ("ilu", "bjacobi")
+    monkeypatch.setattr(implicit, "AMG_FROM", 100)
+    sim = ImplicitSolver(_small_implicit_scene(), method="newton")
+    assert sim.snes.getKSP().getPC().getType() == "gamg"
+    assert opts.getString("mg_levels_pc_type") == "sor"
+    s = sim.run(tmp_path / "amg")
+    assert s["pc_type"] == "gamg" and "gamg" in s["pc_default"]
+    assert s["linear_iterations"] > 0 and s["water_balance_ok"]
+    assert not any("mg_levels" in u for u in s.get("unused_options", []))
+    assert not opts.hasName("mg_levels_pc_type")  # cleared: no leak into the next solver
+    opts["pc_type"] = "jacobi"
+    try:
+        user = ImplicitSolver(_small_implicit_scene(), method="newton")
+        assert user.snes.getKSP().getPC().getType() == "jacobi"
+        assert not opts.hasName("mg_levels_pc_type")
+    finally:
+        del opts["pc_type"]
+    opts["mg_levels_pc_type"] = "jacobi"  # a user smoother is kept, not overwritten
+    try:
+        mine = ImplicitSolver(_small_implicit_scene(), method="newton")
+        assert opts.getString("mg_levels_pc_type") == "jacobi"
+        mine._clear_amg_defaults()
+        assert opts.getString("mg_levels_pc_type") == "jacobi"
+    finally:
+        del opts["mg_levels_pc_type"]
+
+
+def test_closed_box_balance_is_relative_to_the_water_held(tmp_path):
+    """No net water moves in a closed box: the balance error compares round-off with the
+    box's volume (it was round-off / 1e-300 = 5e279 before), and passes the tolerance."""
+    s = ImplicitSolver(_small_implicit_scene(), method="newton").run(tmp_path / "box")
+    assert abs(s["water_balance"][-1]["net_inflow"]) == 0.0
+    assert s["linear_iterations"] > 0  # water did move inside the box
+    assert s["water_balance_error"] < 1e-5 and s["water_balance_error_discrete"] < 1e-5
+    assert s["water_balance_ok"]

@@ -117,10 +117,12 @@ def announce(comm, pb, rec, point) -> None:
               + (f" from t = {point.time:g} {pb.scene.time_unit}" if point else ""), flush=True)
 
 
-def note_unused_options(summary: dict) -> dict:
-    """Add the PETSc options no object used (``-options_left``) to the summary."""
+def note_unused_options(summary: dict, internal=()) -> dict:
+    """Add the PETSc options no object used (``-options_left``) to the summary; ``internal``:
+    option defaults the solver set itself (not the user's), never reported."""
     left = options.unused_petsc_options()
     if left is not None:
+        left = [(name, value) for name, value in left if name not in set(internal)]
         known = list(options.KNOWN_PETSC)
         summary["unused_options"] = [
             f"-{name}" + (f" {value}" if value is not None else "")
@@ -128,7 +130,8 @@ def note_unused_options(summary: dict) -> dict:
     return summary
 
 
-def finish(comm, rec, summary: dict, *, point, status: str, error: str | None) -> dict:
+def finish(comm, rec, summary: dict, *, point, status: str, error: str | None,
+           internal_options=()) -> dict:
     """End a run (collective): restart and failure notes, unused options, ``summary.json``
     with its status, the terminal summary; raises :class:`SolverError` for a failed run
     (after everything is written)."""
@@ -138,7 +141,7 @@ def finish(comm, rec, summary: dict, *, point, status: str, error: str | None) -
         last = rec.records[-1]["time"] if rec.records else None
         error += (f"; the output up to t = {last:g} {summary.get('time_unit', '')} is kept in "
                   f"{rec.outdir}")
-    note_unused_options(summary)
+    note_unused_options(summary, internal_options)
     rec.close(summary, status=status, error=error)
     print_summary(comm, summary)
     if status == "failed":

@@ -81,6 +81,12 @@ _EV_STEP = PETSc.Log.Event("implicit_step")
 #: sphpetsc.sph.assembly): MatAXPY adds value arrays. Measured, 22,500 particles, Newton: MatAXPY
 #: 3.78 s of a 9.7 s run with SUBSET_NONZERO_PATTERN
 _SAME = PETSc.Mat.Structure.SAME_NONZERO_PATTERN
+#: from this many particles the default preconditioner is GAMG (smoothed aggregation) with
+#: SOR smoothing instead of ILU / block Jacobi: measured on the Muskat dam, dt = 0.05 day,
+#: ILU needs 122, 261, ~550 GMRES iterations per Newton step at 1.3e4, 5.2e4, 2.1e5
+#: particles, GAMG 22-40 (docs/scaling.md); at 1.3e4 both take the same wall time
+AMG_FROM = 20_000
+GAMG_DEFAULTS = {"mg_levels_ksp_type": "richardson", "mg_levels_pc_type": "sor"}
 
 
 options.register("method", str, "newton", "", "nonlinear method of each implicit step "
@@ -182,6 +188,14 @@ class ImplicitSolver:
                 **(case or {})}
 
     # ---- set-up ------------------------------------------------------------------------------
+    def _clear_amg_defaults(self):
+        """Remove the GAMG option defaults this solver put into the database (end of run)."""
+        opts = PETSc.Options()
+        for key in getattr(self, "_amg_defaults", []):
+            if opts.hasName(key):
+                del opts[key]
+        self._amg_defaults = []
+
     def _setup_snes(self):
         pb, p = self.pb, self.p
         self.J = pb.ops.G[0].duplicate(copy=False)  # pattern: all pairs + diagonal
@@ -203,12 +217,26 @@ class ImplicitSolver:
             # (petsc4py 3.18 has no SNESLineSearch object: set the default as an option)
             opts["snes_linesearch_type"] = ls_default
             self._ls_default_set = True
-        snes.getKSP().setType("gmres")
-        snes.getKSP().getPC().setType("bjacobi" if self.comm.size > 1 else "ilu")
-        snes.getKSP().setTolerances(rtol=1e-10)
+        ksp = snes.getKSP()
+        ksp.setType("gmres")
+        large = p.n_global >= AMG_FROM
+        ksp.getPC().setType("gamg" if large else ("bjacobi" if self.comm.size > 1 else "ilu"))
+        ksp.setTolerances(rtol=1e-10)
         snes.setFromOptions()
         if getattr(self, "_ls_default_set", False):
             del opts["snes_linesearch_type"]
+        self._amg_defaults = []
+        if ksp.getPC().getType() == "gamg":
+            # GAMG's default Chebyshev smoother diverges on the non-symmetric Newton Jacobian
+            # of dry soils (ponded box, 9e4 particles: 10,000 iterations); SOR does not. Set as
+            # option defaults (read at PCSetUp); the command line wins
+            pre = ksp.getOptionsPrefix() or ""
+            for key, value in GAMG_DEFAULTS.items():
+                if not opts.hasName(pre + key):
+                    opts[pre + key] = value
+                    self._amg_defaults.append(pre + key)
+        self.pc_default = ("gamg (SOR smoothing), the default from "
+                           f"{AMG_FROM:,} particles" if large else None)
         self.snes = snes
         self._x = p.global_vector()
         self._work = [p.global_vector() for _ in range(4)]
@@ -277,10 +305,14 @@ class ImplicitSolver:
         with _EV_JAC:
             pb, p = self.pb, self.p
             h = x.getArray(readonly=True)
-            st = pb.state(h.copy(), derivatives=self.jacobian == "newton")
+            newton = self.jacobian == "newton"
+            st = pb.state(h.copy(), derivatives=newton, second=newton and self.form == "h")
             pb._mirror(st, pb._H)
-            P.zeroEntries()
             kvec, diag, tmp = self._work[1], self._work[2], self._work[3]
+            if pb.ops.laplacian_only:
+                self._jacobian_isotropic(st, h, P, newton)
+                return self._finish_jacobian(J, P)
+            P.zeroEntries()
             diag.set(0.0)
             Hv = pb._H
             Hv.getArray()[:] = st.H
@@ -321,18 +353,85 @@ class ImplicitSolver:
                 acc = acc + (st.dC if st.dC is not None else 0.0) * (h - self.h_old) / dte
             diag.getArray()[:] += acc
             P.setDiagonal(diag, addv=PETSc.InsertMode.ADD_VALUES)
+            return self._finish_jacobian(J, P)
+
+    def _finish_jacobian(self, J, P) -> bool:
+        """Assemble P and turn the prescribed, active and mirror rows algebraic (collective)."""
+        pb, p = self.pb, self.p
+        P.assemble()
+        rows = np.flatnonzero((pb.fixed & ~pb.mirror) | self.active | pb.mirror)
+        P.zeroRows((p.rows[rows]).astype(PETSc.IntType), diag=1.0)
+        if pb.has_mirror:  # global: P.assemble() is collective, even with no local mirror
+            # d(H_v - H_k)/dh_k = -1 (H_k = h_k + z_k); the link is in the pattern
+            for v, k in zip(p.rows[pb.mirror], pb.mirror_link_rows):
+                P.setValue(int(v), int(k), -1.0, addv=PETSc.InsertMode.INSERT_VALUES)
             P.assemble()
-            # algebraic rows
-            rows = np.flatnonzero((pb.fixed & ~pb.mirror) | self.active | pb.mirror)
-            P.zeroRows((p.rows[rows]).astype(PETSc.IntType), diag=1.0)
-            if pb.has_mirror:  # global: P.assemble() is collective, even with no local mirror
-                # d(H_v - H_k)/dh_k = -1 (H_k = h_k + z_k); the link is a neighbour, in pattern
-                for v, k in zip(p.rows[pb.mirror], pb.mirror_link_rows):
-                    P.setValue(int(v), int(k), -1.0, addv=PETSc.InsertMode.INSERT_VALUES)
-                P.assemble()
-            if J != P:
-                J.assemble()
+        if J != P:
+            J.assemble()
         return True
+
+    def _jacobian_isotropic(self, st, h, P, newton: bool):
+        r"""The Jacobian of an isotropic scene from the constant :math:`W_H` (see
+        :meth:`sphpetsc.sph.assembly.SPHOperators.laplacian_head_operator`).
+
+        With :math:`\mathrm{div} = k\circ(W_H H) - \tfrac12 k\circ H\circ r
+        + \tfrac12 W(kH) - \tfrac12 H\circ(Wk)` (r = W1):
+
+        .. math::
+            \partial\,\mathrm{div}/\partial H = \mathrm{diag}(k) W_H
+                + \tfrac12 W \mathrm{diag}(k) - \tfrac12\mathrm{diag}(k r + Wk), \\
+            \partial\,\mathrm{div}/\partial k = \mathrm{diag}(W_H H - \tfrac12 H r)
+                + \tfrac12 W\mathrm{diag}(H) - \tfrac12 \mathrm{diag}(H) W,
+
+        the second times dk/dh (Newton). The off-diagonal part of the second combines with the
+        first's :math:`\tfrac12 W\mathrm{diag}(k)` into
+        :math:`\tfrac12 W \mathrm{diag}(k + H k') - \tfrac12\mathrm{diag}(H) W
+        \mathrm{diag}(k')`: 5-6 passes over the Mat values instead of 14.
+        """
+        pb = self.pb
+        ops_ = pb.ops
+        c = ops_.components[0]
+        W = ops_.W[c]
+        WH = ops_.laplacian_head_operator(pb.correct.getArray(readonly=True))
+        Wt = self._Wtmp[c]
+        kvec, diag, tmp = self._work[1], self._work[2], self._work[3]
+        k = st.kr * pb.ksat[:, 0, 0]
+        r = ops_.rowsum[c].getArray(readonly=True)
+        H = st.H
+        # P = -diag(k) W_H  (the residual is storage - div)
+        WH.copy(P, structure=_SAME)
+        kvec.getArray()[:] = -k
+        P.diagonalScale(kvec, None)
+        kvec.getArray()[:] = k
+        W.mult(kvec, tmp)
+        d = 0.5 * (k * r + tmp.getArray(readonly=True))
+        if newton:
+            dk = st.dkr * pb.ksat[:, 0, 0]
+            Hv = pb._H
+            Hv.getArray()[:] = H
+            WH.mult(Hv, tmp)
+            d -= (tmp.getArray(readonly=True) - 0.5 * H * r) * dk
+            # -0.5 W diag(k + H dk) + 0.5 diag(H) W diag(dk)
+            W.copy(Wt, structure=_SAME)
+            kvec.getArray()[:] = k + H * dk
+            Wt.diagonalScale(None, kvec)
+            P.axpy(-0.5, Wt, structure=_SAME)
+            W.copy(Wt, structure=_SAME)
+            kvec.getArray()[:] = dk
+            tmp.getArray()[:] = H
+            Wt.diagonalScale(tmp, kvec)
+            P.axpy(0.5, Wt, structure=_SAME)
+        else:
+            W.copy(Wt, structure=_SAME)
+            kvec.getArray()[:] = k
+            Wt.diagonalScale(None, kvec)
+            P.axpy(-0.5, Wt, structure=_SAME)
+        dte = self.theta * self.dt
+        acc = st.C / dte
+        if self.form == "h" and newton:
+            acc = acc + (st.dC if st.dC is not None else 0.0) * (h - self.h_old) / dte
+        diag.getArray()[:] = d + acc
+        P.setDiagonal(diag, addv=PETSc.InsertMode.ADD_VALUES)
 
     def _newton_k_terms(self, c, fac, st, ksat_c, Hv, P, diag, corr_mask):
         """-d(div)/dk · dk/dh for component c (see DESIGN.md's operator algebra).
@@ -560,6 +659,7 @@ class ImplicitSolver:
             "method": self.method, "form": self.form, "jacobian": self.jacobian,
             "snes_type": self.snes.getType(), "ksp_type": self.snes.getKSP().getType(),
             "pc_type": self.snes.getKSP().getPC().getType(),
+            **({"pc_default": self.pc_default} if self.pc_default else {}),
             "scheme": pb.scheme, "kernel": pb.kernel, "averaging": pb.averaging,
             "wall_time": wall, "steps": steps, "rejected_steps": rejected, "t_final": t,
             "nonlinear_iterations": nonlinear, "linear_iterations": linear,
@@ -568,7 +668,11 @@ class ImplicitSolver:
         }
         self.h_final = h
         self.summary = summary
-        return finish(comm, rec, summary, point=point, status=status, error=error)
+        try:
+            return finish(comm, rec, summary, point=point, status=status, error=error,
+                          internal_options=self._amg_defaults)
+        finally:
+            self._clear_amg_defaults()
 
     def _advance(self, h, t, dt, times, next_out, rec, old):
         """One accepted step from t (retrying with smaller dt); books the balance.
