@@ -102,6 +102,11 @@ def print_summary(comm, summary: dict) -> None:
             extra = f" (discrete system: {s['water_balance_error_discrete']:.2e})"
         lines.append(f"  water balance {err:.2e} relative{extra}, tolerance "
                      f"{s.get('water_balance_tol', float('nan')):g}: {ok}")
+    rate = s.get("storage_rate_rel")
+    if rate is not None:
+        verdict = "steady" if rate < 1e-4 else "still changing"
+        lines.append(f"  steady state storage change {rate:.1e} of the through-flow over the "
+                     f"last output interval: {verdict}")
     lines.append(f"  wall time    {format_duration(s.get('wall_time', 0.0))}"
                  + (f" (of which output {format_duration(s['output_wall_time'])})"
                     if "output_wall_time" in s else ""))

@@ -195,8 +195,12 @@ class RunRecorder:
         b = dict(self.balance)
         net = b["boundary_in"] + b["flux_in"] - b["runoff"] - b["seepage_out"] - b["spring_out"]
         dS = storage - self.storage0
+        if getattr(self, "_volume", None) is None:  # collective, once
+            self._volume = pb.comm.allreduce(float(pb.p.volume.sum()))
+        # floor: 1e-9 of the particles' total volume, so that a run in which no net water
+        # moves (a closed box) compares round-off with the water it can hold, not with 0
         scale = max(abs(dS), abs(b["flux_in"]), abs(b["boundary_in"]), b["seepage_out"],
-                    b["runoff"], b["spring_out"], 1e-300)
+                    b["runoff"], b["spring_out"], 1e-9 * self._volume, 1e-300)
         rec = {"time": t, "storage_change": dS, **b, "net_inflow": net,
                "balance_error_rel": abs(dS - net) / scale}
         if self.scheme_source is not None:
@@ -231,6 +235,7 @@ class RunRecorder:
         if error:
             summary["error"] = error
         summary["water_balance"] = self.records
+        summary["storage_rate_rel"] = storage_rate(self.records)
         summary["water_balance_error"] = (self.records[-1]["balance_error_rel"]
                                           if self.records else None)
         if self.records and "balance_error_discrete_rel" in self.records[-1]:
@@ -278,3 +283,19 @@ class RunRecorder:
         """Release the directory without a summary (an error before the run started)."""
         if self.directory is not None:
             self.directory.release(completed=False)
+
+
+def storage_rate(records: list[dict]) -> float | None:
+    """How far from steady the run ended: the storage change over the last output interval
+    relative to the water that passed through the boundaries in it (inflow and outflow, the
+    larger); None with fewer than two records or no through-flow. Below ~1e-4 the flow is
+    steady for engineering purposes (inflow = outflow)."""
+    if len(records) < 2:
+        return None
+    a, b = records[-2], records[-1]
+    out = ("seepage_out", "runoff", "spring_out")
+    through = max(abs((b["boundary_in"] + b["flux_in"]) - (a["boundary_in"] + a["flux_in"])),
+                  abs(sum(b[k] - a[k] for k in out)))
+    if through <= 0.0:
+        return None
+    return abs(b["storage_change"] - a["storage_change"]) / through
