@@ -336,3 +336,6 @@ def test_quality_voronoi_feeds_operator(square):
     assert q.laplacian_error_interior < 0.01  # measured 1.4e-3 (seed 0)
     assert q.volume_ratio_voronoi_max < 1.6  # measured 1.48
     assert q.laplacian_error_all > q.laplacian_error_interior
+    # the robust companions lie below the extremes they accompany
+    assert 1.0 <= q.volume_ratio_p99 <= q.volume_ratio_max
+    assert 0.0 < q.laplacian_rms_interior <= q.laplacian_error_interior

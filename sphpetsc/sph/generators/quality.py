@@ -50,6 +50,9 @@ class ParticleQuality:
     laplacian_error_interior: float | None
     laplacian_error_all: float | None
     n_interior: int
+    #: robust companions of the extremes (a maximum over 10^6 particles is one outlier)
+    volume_ratio_p99: float | None = None
+    laplacian_rms_interior: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """Plain dict (for JSON and docs tables)."""
@@ -73,6 +76,9 @@ def quality(
       ``volume_ratio_voronoi_max`` over Voronoi neighbours whose common edge crosses the
       segment joining them (Gabriel edges: this drops the long Delaunay edges along the hull,
       whose cells meet only outside the domain) for sets that store cells;
+    * ``volume_ratio_p99``: the 99th percentile of that ratio over the pairs, and
+      ``laplacian_rms_interior`` the RMS of the interior operator error below: robust figures
+      for comparing large sets (a maximum over 10⁶ particles is one outlier);
     * ``nn_distance_min``: :math:`\\min_i d_i / \\sqrt{V_i}` with :math:`d_i` the distance to the
       nearest other particle (the mean local spacing is :math:`\\sqrt{V_i}`);
     * the operator error of eq. (52) on :math:`f = x^2 + y^2`: max :math:`|\\nabla^2 f - 4|`
@@ -103,7 +109,7 @@ def quality(
     if pset.cell_vertices is not None:
         vv = pset.volumes[voronoi_neighbours(pset.points, domain)]
         vor_ratio = float(np.max(vv.max(axis=1) / vv.min(axis=1)))
-    err_int = err_all = None
+    err_int = err_all = rms_int = None
     n_int = 0
     if operator:
         from ..operators import second_derivatives
@@ -124,9 +130,12 @@ def quality(
             interior = domain.distance_to_boundary(pset.points) >= support * hreach
             n_int = int(interior.sum())
             err_int = float(err[interior].max()) if n_int else None
+            rms_int = float(np.sqrt(np.mean(err[interior] ** 2))) if n_int else None
     return ParticleQuality(
         n=n, neighbours_min=int(count.min()), neighbours_mean=float(count.mean()),
         neighbours_max=int(count.max()), volume_ratio_max=float(ratio.max()),
         volume_ratio_voronoi_max=vor_ratio, nn_distance_min=nn,
         laplacian_error_interior=err_int, laplacian_error_all=err_all, n_interior=n_int,
+        volume_ratio_p99=float(np.percentile(ratio, 99)) if len(ratio) else None,
+        laplacian_rms_interior=rms_int,
     )
