@@ -33,6 +33,8 @@ def test_first_filling_reaches_a_steady_state_with_a_closed_balance(one_rank):
     s = json.loads((one_rank / "summary.json").read_text())
     assert s["status"] == "completed" and s["n_particles"] == 918
     assert s["water_balance_error"] < 1e-8
+    mem = s["peak_memory_mib"]  # ru_maxrss: Python + PETSc alone are > 50 MiB
+    assert 50 < mem["max_rank"] == mem["total"] < 2000
     # steady: over the last output interval (20 days) the storage moves by < 1e-4 of the
     # through-flow, and the reservoir inflow equals the seepage-face outflow
     assert s["storage_rate_rel"] is not None and s["storage_rate_rel"] < 1e-4
@@ -54,5 +56,7 @@ def test_two_ranks_give_the_one_rank_heads(tmp_path, one_rank):
     mpirun(2, ["-m", "sphpetsc", CASE, "-o", str(tmp_path), *ARGS])
     a, b = io.load(one_rank), io.load(tmp_path)
     assert np.array_equal(a.points, b.points)
+    mem = b.summary["peak_memory_mib"]
+    assert 50 < mem["max_rank"] < mem["total"] <= 2 * mem["max_rank"]
     ha, hb = a.field("h", a.times[-1]), b.field("h", b.times[-1])
     assert np.max(np.abs(ha - hb)) < 1e-8 * np.max(np.abs(ha))

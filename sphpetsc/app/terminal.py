@@ -107,6 +107,12 @@ def print_summary(comm, summary: dict) -> None:
         verdict = "steady" if rate < 1e-4 else "still changing"
         lines.append(f"  steady state storage change {rate:.1e} of the through-flow over the "
                      f"last output interval: {verdict}")
+    mem = s.get("peak_memory_mib")
+    if mem:
+        n = s.get("n_particles") or s.get("partition", {}).get("particles") or 0
+        per = f", {mem['total'] * 2**20 / n:,.0f} B per particle" if n >= 100_000 else ""
+        lines.append(f"  peak memory  {mem['max_rank']:,.0f} MiB on the largest rank, "
+                     f"{mem['total']:,.0f} MiB in all{per}")
     lines.append(f"  wall time    {format_duration(s.get('wall_time', 0.0))}"
                  + (f" (of which output {format_duration(s['output_wall_time'])})"
                     if "output_wall_time" in s else ""))

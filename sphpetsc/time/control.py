@@ -130,6 +130,17 @@ def note_unused_options(summary: dict, internal=()) -> dict:
     return summary
 
 
+def peak_memory(comm) -> dict:
+    """Peak resident memory of the processes so far (collective): the largest rank's and the
+    sum over ranks, in MiB (``ru_maxrss``; set-up included)."""
+    import resource
+    import sys
+
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    mib = rss / 2**20 if sys.platform == "darwin" else rss / 1024  # bytes on macOS, KiB else
+    return {"max_rank": comm.allreduce(mib, op=MPI.MAX), "total": comm.allreduce(mib)}
+
+
 def finish(comm, rec, summary: dict, *, point, status: str, error: str | None,
            internal_options=()) -> dict:
     """End a run (collective): restart and failure notes, unused options, ``summary.json``
@@ -142,6 +153,7 @@ def finish(comm, rec, summary: dict, *, point, status: str, error: str | None,
         error += (f"; the output up to t = {last:g} {summary.get('time_unit', '')} is kept in "
                   f"{rec.outdir}")
     note_unused_options(summary, internal_options)
+    summary["peak_memory_mib"] = peak_memory(comm)
     rec.close(summary, status=status, error=error)
     print_summary(comm, summary)
     if status == "failed":
