@@ -15,7 +15,7 @@ export OPENBLAS_NUM_THREADS := 1
 DEBIAN_PACKAGES := python3-petsc4py python3-mpi4py openmpi-bin python3-scipy python3-h5py python3-h5py-mpi \
                    python3-matplotlib python3-shapely python3-venv python3-pip
 
-.PHONY: setup system venv test test-fast demo bench lint clean
+.PHONY: setup system venv test test-fast demo bench bench-large lint clean
 
 setup: system venv
 
@@ -63,6 +63,10 @@ bench:
 	$(PY) bench/validate_1d.py
 	$(PY) bench/accuracy_cost.py
 	$(PY) bench/solver_comparison.py
+
+# issue 10 (about an hour on 2 cores, up to 4e6 particles and ~14 GB): docs/scaling.md
+bench-large:
+	$(PY) bench/large_scale.py
 
 lint:
 	$(PY) -m ruff check sphpetsc tests cases bench || true

@@ -41,6 +41,7 @@ def main():
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--driver", default="auto", choices=("auto", "serial", "mpio"))
     ap.add_argument("--out", default=None)
+    ap.add_argument("--seed", type=int, default=7)
     args, petsc_args = ap.parse_known_args()
     petsc_args = [a for a in petsc_args if a != "--"]
     import petsc4py
@@ -66,7 +67,7 @@ def main():
         dom = Domain.rectangle(0.0, 0.0, 2.0, 1.0)
         comm.Barrier()
         t0 = time.perf_counter()
-        x, vol, h, gid, hist = voronoi_local(comm, dom, counts={"domain": n}, seed=7,
+        x, vol, h, gid, hist = voronoi_local(comm, dom, counts={"domain": n}, seed=args.seed,
                                              max_iter=15, tol=0.0)
         comm.Barrier()
         wall = time.perf_counter() - t0
@@ -82,6 +83,32 @@ def main():
                 o = np.argsort(g)
                 np.savez(args.out, x=np.concatenate(xs)[o], v=np.concatenate(vs)[o],
                          h=np.full(len(g), float(h[0]) if len(h) else 0.0))
+    elif args.kind == "comm":  # MPI latency, bandwidth and allreduce on this machine
+        peer = 1 - comm.rank if comm.rank < 2 else None
+        pingpong = {}
+        for nbytes in (8, 1024, 65536, 1 << 20):
+            buf = np.zeros(nbytes // 8)
+            reps = 2000 if nbytes <= 1024 else 200
+            comm.Barrier()
+            t0 = time.perf_counter()
+            for _ in range(reps):
+                if comm.rank == 0:
+                    comm.Send(buf, dest=peer)
+                    comm.Recv(buf, source=peer)
+                elif comm.rank == 1:
+                    comm.Recv(buf, source=peer)
+                    comm.Send(buf, dest=peer)
+            comm.Barrier()
+            pingpong[nbytes] = (time.perf_counter() - t0) / reps / 2  # one way
+        one = np.zeros(1)
+        res_ = np.zeros(1)
+        comm.Barrier()
+        t0 = time.perf_counter()
+        for _ in range(5000):
+            comm.Allreduce(one, res_)
+        allreduce = (time.perf_counter() - t0) / 5000
+        res.update(latency=pingpong[8], bandwidth=(1 << 20) / pingpong[1 << 20],
+                   pingpong=pingpong, allreduce=allreduce)
     elif args.kind in ("explicit", "newton", "output"):
         import ponded_box
 
@@ -170,7 +197,10 @@ def main():
                 try:
                     info = PETSc.Log.Event(name).getPerfInfo()
                     ev[name] = {"time": comm.allreduce(info["time"], op=MPI.MAX),
-                                "count": info["count"]}
+                                "count": info["count"],
+                                "messages": comm.allreduce(info["numMessages"]),
+                                "message_bytes": comm.allreduce(info["messageLength"]),
+                                "reductions": info["numReductions"]}
                 except Exception:  # noqa: BLE001 - an event that never ran
                     pass
             res["events"] = ev
