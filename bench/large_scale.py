@@ -28,6 +28,7 @@ import json
 import os
 import platform
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -97,17 +98,28 @@ def dam_run(dx: float, timeout: float, log: bool = False) -> dict:
     env.update(ENV)
     print(f"zoned dam dx={dx:g} (load {load()})", flush=True)
     t0 = time.perf_counter()
-    try:
-        p = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=env,
-                           timeout=timeout)
-    except subprocess.TimeoutExpired:
-        return {"dx": dx, "error": f"timeout after {timeout:g} s"}
+    logfile = ROOT / "out" / f"bench_zoned_dam_{dx:g}.log"  # progress lines of a long run
+    with open(logfile, "w") as fh:
+        p = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, text=True, cwd=ROOT,
+                             env=env)
+        try:
+            p.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            # the graceful stop: SIGUSR1 to mpiexec reaches every rank, which finish the step,
+            # write a checkpoint and the summary (status "interrupted") and exit with 130
+            p.send_signal(signal.SIGUSR1)
+            try:
+                p.wait(timeout=900)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                return {"dx": dx, "error": f"timeout after {timeout:g} s, no checkpoint"}
     wall = time.perf_counter() - t0
-    if log:
-        (ROOT / "out" / f"bench_zoned_dam_{dx:g}.log").write_text(p.stdout + p.stderr)
+    stdout = logfile.read_text()
+    if not log:
+        logfile.unlink()
     sfile = out / "summary.json"
-    if p.returncode != 0 or not sfile.is_file():
-        return {"dx": dx, "error": (p.stdout + p.stderr)[-300:]}
+    if p.returncode not in (0, 130) or not sfile.is_file():
+        return {"dx": dx, "error": stdout[-300:]}
     s = json.loads(sfile.read_text())
     last = s["water_balance"][-1]
     r = {"dx": dx, "total_wall": wall, "t_end": s["t_final"], "ranks": 2,
@@ -129,6 +141,8 @@ def main():
                     default="comm,memory,generation,quality,solver,dam_solver,output,dam")
     ap.add_argument("--big-dam-dx", type=float, default=0.0076,
                     help="spacing of the big zoned-dam run (--only big_dam): 0.0076 m = 4e6")
+    ap.add_argument("--big-dam-timeout", type=float, default=4 * 3600,
+                    help="s; then SIGUSR1: the run stops with a checkpoint and its summary")
     ap.add_argument("--json", default=str(ROOT / "out" / "bench_large_scale.json"))
     a = ap.parse_args()
     only = set(a.only.split(","))
@@ -178,7 +192,8 @@ def main():
                 results["quality"].append({"n": n, "seed": seed, "error": r["error"]})
                 continue
             p = subprocess.run([sys.executable, str(ROOT / "bench" / "quality_compare.py"),
-                                str(npz), str(int(n)), str(seed)], capture_output=True,
+                                str(npz), str(int(n)), str(seed),
+                                *(["--same-start"] if n <= 2e5 else [])], capture_output=True,
                                text=True, cwd=ROOT, timeout=7200)
             lines = [ln for ln in p.stdout.splitlines() if ln.startswith("JSON ")]
             q = (json.loads(lines[-1][5:]) if lines
@@ -245,7 +260,7 @@ def main():
             results["dam"].append(dam_run(dx, timeout=7200))
             save()
     if "big_dam" in only:  # deliverable 4: >= 4e6 particles on 2 ranks to steady state
-        results["big_dam"] = [dam_run(a.big_dam_dx, timeout=4 * 3600, log=True)]
+        results["big_dam"] = [dam_run(a.big_dam_dx, timeout=a.big_dam_timeout, log=True)]
         save()
     ms = ROOT / "docs" / "muskat-steady.md"  # explicit steps measured by bench/muskat_steady.py
     if ms.is_file():
@@ -361,6 +376,17 @@ def write_doc(res: dict):
                 L.append(f"| {key} | {ms:.4g} ({min(sv):.4g} – {max(sv):.4g}) | {mp:.4g} "
                          f"({min(pv):.4g} – {max(pv):.4g}) | {100 * (mp - ms) / ms:+.2f} % |")
             L.append("")
+            same = [q for q in rows if q.get("same_start")]
+            if same:
+                L += ["From the *same* start (the parallel run's tile-by-tile random points "
+                      "relaxed by the serial `lloyd`), the two iterations give the same set: "
+                      + "; ".join(f"seed {q['seed']}: positions differ by at most "
+                                  f"{q['same_start']['max_dx']:.1e} m, volumes by "
+                                  f"{q['same_start']['max_dv_rel']:.1e} of the mean"
+                                  for q in same)
+                      + ". Every quality figure of a parallel set is therefore the serial "
+                      "generator's for that start; the differences in the table are those "
+                      "between random starts.", ""]
     sol = [r for r in res["solver"]]
     if sol:
         L += ["## The linear solver on the hard unsaturated scene", "",

@@ -75,14 +75,18 @@ def main():
         res.update(wall=wall, particles=comm.allreduce(len(x)), history=hist.tolist(),
                    per_s_per_core=comm.allreduce(len(x)) / wall / comm.size)
         if args.out:  # gathered for the quality comparison of the bench (not a run path)
-            xs = comm.gather(x)
-            vs = comm.gather(vol)
-            gs = comm.gather(gid)
+            from sphpetsc.sph.generators.parallel import random_start
+
+            st, sg = random_start(comm, dom, {"domain": n}, seed=args.seed)  # the same start
+            xs, vs, gs = comm.gather(x), comm.gather(vol), comm.gather(gid)
+            sts, sgs = comm.gather(st), comm.gather(sg)
             if comm.rank == 0:
                 g = np.concatenate(gs)
                 o = np.argsort(g)
+                so = np.argsort(np.concatenate(sgs))
                 np.savez(args.out, x=np.concatenate(xs)[o], v=np.concatenate(vs)[o],
-                         h=np.full(len(g), float(h[0]) if len(h) else 0.0))
+                         h=np.full(len(g), float(h[0]) if len(h) else 0.0),
+                         start=np.concatenate(sts)[so])
     elif args.kind == "comm":  # MPI latency, bandwidth and allreduce on this machine
         peer = 1 - comm.rank if comm.rank < 2 else None
         pingpong = {}
