@@ -18,6 +18,7 @@ from mpi4py import MPI
 
 from sphpetsc import io
 from sphpetsc.io.blocks import block_starts
+from sphpetsc.io.common import INTERRUPT_GROUP, RESTART_GROUP
 
 SCRIPT = Path(__file__).parent / "mpi_scripts" / "io_write.py"
 _spec = importlib.util.spec_from_file_location("io_write", SCRIPT)
@@ -400,6 +401,28 @@ def test_probes_on_one_and_three_ranks(tmp_path: Path, one_rank_output: Path) ->
             assert np.array_equal(table[name], truth), (outdir, name)
         q = np.load(outdir / "q_at_probes.npy")
         assert np.array_equal(q, case["fields"][-1]["q"][expected])
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("driver", ["serial", "mpio"])
+def test_restart_states_that_differ_by_rank_are_written_as_rank_0s(tmp_path: Path,
+                                                                   driver: str) -> None:
+    """Each rank's restart state holds its own wall time. With MPI-IO, HDF5 metadata must be
+    the same on every rank: before the fix the file held rank 2's state here, and on the zoned
+    dam at dx 0.05 on 2 ranks H5Fclose hung at output 18 (the ranks in different barriers).
+    Rank 0's state is written, whatever the driver."""
+    try:
+        mpiexec(3, tmp_path, "--rank-state", "--hdf5", driver)
+    except AssertionError as e:
+        if driver == "mpio" and "needs h5py built with MPI" in str(e):
+            pytest.skip("h5py without MPI here")
+        raise
+    with h5py.File(tmp_path / io.HDF5_NAME, "r") as f:
+        for step in f["steps"]:
+            state = json.loads(f["steps"][step][RESTART_GROUP].attrs["state"])
+            assert state["rank"] == 0 and state["wall_time"] == pytest.approx(1.0 / 3.0)
+        assert json.loads(f[INTERRUPT_GROUP].attrs["state"])["rank"] == 0
+        assert f[INTERRUPT_GROUP].attrs["complete"]
 
 
 @pytest.mark.mpi

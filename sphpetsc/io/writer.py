@@ -432,9 +432,11 @@ class RunWriter:
         arrays = self._blocks_of(fields, "field")
         state_json, restart_arrays = None, {}
         if restart is not None:
-            state_json = json.dumps(restart[0], default=_json_default)
+            # rank 0's state on every rank: HDF5 metadata written through MPI-IO must be
+            # identical everywhere (a per-rank wall time of another length hung H5Fclose)
+            state_json = self.comm.bcast(json.dumps(restart[0], default=_json_default), root=0)
             restart_arrays = self._blocks_of(restart[1], "restart array")
-        units = dict(units or {})
+        units = self.comm.bcast(dict(units or {}), root=0)
 
         index = len(self._steps)
         group = f"steps/{index:06d}"
@@ -484,8 +486,8 @@ class RunWriter:
         time, the solver state and its per-particle arrays; a restart prefers it to the last
         output step when it is later. The next regular output removes it.
         """
-        t = float(time)
-        state_json = json.dumps(state, default=_json_default)
+        t = self.comm.bcast(float(time), root=0)
+        state_json = self.comm.bcast(json.dumps(state, default=_json_default), root=0)
         blocks = self._blocks_of(arrays, "restart array")
 
         def create(f: h5py.File) -> None:

@@ -76,6 +76,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("outdir", type=Path)
     parser.add_argument("--empty-rank", action="store_true")
+    parser.add_argument("--hdf5", default="auto", choices=("auto", "serial", "mpio"))
+    parser.add_argument("--rank-state", action="store_true",
+                        help="restart states whose JSON differs in length between ranks (as "
+                             "a per-rank wall time does), and an interrupt checkpoint")
     args = parser.parse_args()
 
     import petsc4py
@@ -101,6 +105,7 @@ def main() -> None:
         time_unit="h",
         extra_static={"soil": case["soil"][gid]},
         region_names={0: "embankment", 1: "core", 2: "foundation"},
+        hdf5_driver=args.hdf5,
     )
     probes = io.ProbeWriter(
         comm,
@@ -111,8 +116,15 @@ def main() -> None:
         gid=gid,
     )
     for time, fields in zip(TIMES, case["fields"]):
-        writer.write(time, {name: value[gid] for name, value in fields.items()})
+        restart = None
+        if args.rank_state:
+            restart = ({"kind": "test", "wall_time": 1.0 / 3.0 * 10 ** rank, "rank": rank},
+                       {"active": (fields["h"][gid] > 0).astype(np.int8)})
+        writer.write(time, {name: value[gid] for name, value in fields.items()}, restart=restart)
         probes.write(time, fields["H"][gid])
+    if args.rank_state:
+        writer.write_interrupt(2.0, {"wall_time": 2.0 / 3.0 * 10 ** rank, "rank": rank},
+                               {"active": np.ones(len(gid), np.int8)})
     q_at_probes = io.nearest_values(
         comm, case["points"][gid], case["fields"][-1]["q"][gid], PROBE_POINTS, gid=gid
     )
