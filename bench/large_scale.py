@@ -87,13 +87,13 @@ def fmt(x, spec=".3g"):
     return "–" if x is None else format(x, spec)
 
 
-def dam_run(dx: float, timeout: float, log: bool = False) -> dict:
+def dam_run(dx: float, timeout: float, log: bool = False, options=()) -> dict:
     """cases/zoned_dam.py on 2 ranks to 400 days (its default): the summary's figures,
     peak memory included."""
     out = ROOT / "out" / f"bench_zoned_dam_{dx:g}"
     cmd = [shutil.which("mpiexec"), "-n", "2", sys.executable, "-m", "sphpetsc",
            str(ROOT / "cases" / "zoned_dam.py"), "-o", str(out), "--overwrite", "--dx", str(dx),
-           "-seepage_progress", "300" if log else "1e9"]
+           "-seepage_progress", "300" if log else "1e9", *options]
     env = dict(os.environ)
     env.update(ENV)
     print(f"zoned dam dx={dx:g} (load {load()})", flush=True)
@@ -123,6 +123,7 @@ def dam_run(dx: float, timeout: float, log: bool = False) -> dict:
     s = json.loads(sfile.read_text())
     last = s["water_balance"][-1]
     r = {"dx": dx, "total_wall": wall, "t_end": s["t_final"], "ranks": 2,
+         "options": " ".join(options),
          "through_flow": None, **{k: s.get(k) for k in (
              "n_particles", "steps", "rejected_steps", "nonlinear_iterations",
              "linear_iterations", "wall_time", "output_wall_time", "water_balance_error",
@@ -139,8 +140,13 @@ def main():
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--only",
                     default="comm,memory,generation,quality,solver,dam_solver,output,dam")
-    ap.add_argument("--big-dam-dx", type=float, default=0.0076,
-                    help="spacing of the big zoned-dam run (--only big_dam): 0.0076 m = 4e6")
+    ap.add_argument("--big-dam-dx", type=float, default=1.0 / 136,
+                    help="spacing of the big zoned-dam run (--only big_dam): 1/136 m gives "
+                    "4.25e6 particles and divides the crest height, base and crest ends (the "
+                    "lattice tags a face only within 0.75 dx: issue 11)")
+    ap.add_argument("--big-dam-options", default="-pc_type hypre",
+                    help="PETSc options of the big dam (hypre: 7 GMRES iterations per Newton "
+                    "iteration on the zoned dam at 2.3e4 particles against 28 with GAMG)")
     ap.add_argument("--big-dam-timeout", type=float, default=4 * 3600,
                     help="s; then SIGUSR1: the run stops with a checkpoint and its summary")
     ap.add_argument("--json", default=str(ROOT / "out" / "bench_large_scale.json"))
@@ -260,7 +266,8 @@ def main():
             results["dam"].append(dam_run(dx, timeout=7200))
             save()
     if "big_dam" in only:  # deliverable 4: >= 4e6 particles on 2 ranks to steady state
-        results["big_dam"] = [dam_run(a.big_dam_dx, timeout=a.big_dam_timeout, log=True)]
+        results["big_dam"] = [dam_run(a.big_dam_dx, timeout=a.big_dam_timeout, log=True,
+                                      options=a.big_dam_options.split())]
         save()
     ms = ROOT / "docs" / "muskat-steady.md"  # explicit steps measured by bench/muskat_steady.py
     if ms.is_file():
@@ -448,15 +455,18 @@ def write_doc(res: dict):
               "`cases/zoned_dam.py` (a 40 m × 10 m embankment, clay core 100× less permeable "
               "than the shells, reservoir 8.5 m, seepage faces, first filling from a water table "
               "at 0.5 m) with its defaults: Newton, backward Euler from dt = 1e-3 day to "
-              "400 days, 20 outputs, sphpetsc's default preconditioner for the size, 2 ranks. "
+              "400 days, 20 outputs, 2 ranks, sphpetsc's default preconditioner for the size "
+              "(GAMG with SOR) unless the PC column says otherwise. "
               "*steady*: the storage change over the last 20 days relative to the through-flow "
               "(`storage_rate_rel`); *q*: seepage outflow over the last interval.", "",
-              "| dx [m] | N | PC | steps | rejected | Newton its | KSP its | KSP/Newton | "
-              "balance | steady | q [m²/day] | peak/rank [MiB] | B/particle | wall [s] |",
-              "|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+              "| dx [m] | N | PC | t reached [day] | steps | rejected | Newton its | KSP its | "
+              "KSP/Newton | balance | steady | q [m²/day] | peak/rank [MiB] | B/particle | "
+              "wall [s] |",
+              "|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for r in sorted(dams, key=lambda r: r["n_particles"]):
             mem = r.get("peak_memory_mib") or {}
-            L.append(f"| {r['dx']:g} | {r['n_particles']:,} | {r['pc_type']} | {r['steps']} | "
+            L.append(f"| {r['dx']:.4g} | {r['n_particles']:,} | {r['pc_type']} | "
+                     f"{r['t_end']:g}{'' if r['status'] == 'completed' else ' (' + r['status'] + ')'} | {r['steps']} | "
                      f"{r['rejected_steps']} | {r['nonlinear_iterations']:,} | "
                      f"{r['linear_iterations']:,} | "
                      f"{r['linear_iterations'] / max(r['nonlinear_iterations'], 1):.1f} | "
@@ -466,7 +476,7 @@ def write_doc(res: dict):
                      f"{fmt(mem.get('total', 0) * 2**20 / r['n_particles'], ',.0f')} | "
                      f"{r['wall_time']:.0f} |")
         for r in bad:
-            L.append(f"| {r['dx']:g} | failed: {r['error'][-120:]} | | | | | | | | | | | | |")
+            L.append(f"| {r['dx']:.4g} | failed: {r['error'][-120:]} | | | | | | | | | | | | | |")
         L.append("")
     L += model_section(res, default_pc=DEFAULT_LARGE)
     DOC.write_text("\n".join(L) + "\n")
