@@ -262,7 +262,7 @@ def main():
             shutil.rmtree(out, ignore_errors=True)
     if "dam" in only:  # the zoned dam to steady state: steps and Newton iterations against N
         results["dam"] = []
-        for dx in ((0.5, 0.25) if a.quick else (0.25, 0.1, 0.05)):
+        for dx in ((0.5, 0.25) if a.quick else (0.25, 0.1, 0.05, 0.025)):
             results["dam"].append(dam_run(dx, timeout=7200))
             save()
     if "big_dam" in only:  # deliverable 4: >= 4e6 particles on 2 ranks to steady state

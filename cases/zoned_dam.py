@@ -98,6 +98,9 @@ def scene(*, dx: float = 0.1, t_end: float = 400.0, n_out: int = 20) -> DomainSc
 def setup(dx: float = 0.1, t_end: float = 400.0, n_out: int = 20):
     # ---- Solver ---------------------------------------------------------------------------------
     # implicit Newton by default (a dam to steady state; the explicit step of eq. 66 would be
-    # ~1e-5 day here); -pc_type/-ksp_type/-snes_* choose the solvers
+    # ~1e-5 day here); -pc_type/-ksp_type/-snes_* choose the solvers. The first step scales
+    # with dx^2 (the time a wetting front takes to cross a particle): from the dry start a
+    # fixed 1e-3 day made the first Newton Jacobian advection-dominated at the flooded face
+    # (hypre: 927 GMRES iterations at dx 0.025 against 6 with dt0 = 1e-5)
     return make_solver(scene(dx=dx, t_end=t_end, n_out=n_out), integrator="implicit",
-                       method="newton", dt0=1e-3)
+                       method="newton", dt0=1e-3 * min(1.0, (dx / 0.1) ** 2))
