@@ -169,7 +169,8 @@ def model_section(res: dict, default_pc: str | None = None) -> list[str]:
         return compute, halo, reds
 
     dam = [r for r in res.get("dam", []) + res.get("big_dam", [])
-           if "error" not in r and r.get("nonlinear_iterations")]
+           if "error" not in r and r.get("nonlinear_iterations")
+           and r.get("status", "completed") == "completed"]  # runs that reached steady state
     L += ["Built by `bench/cost_model.py` from the measurements above; the cluster figures "
           "it needs and cannot measure here are assumptions, listed first. It is a model, not a "
           "measurement: it has been checked only where this machine can check it (1 → 2 "
@@ -272,7 +273,12 @@ def model_section(res: dict, default_pc: str | None = None) -> list[str]:
           "measured above in particles per second per core). What limits the model: the "
           "KSP-iteration power law is fitted on ≤ 4·10⁶ particles and extrapolated 25×; the "
           "AMG coarse levels (a few thousand unknowns on few ranks) are latency-bound and are "
-          "counted only through the messages PETSc logged at 2 ranks.", ""]
+          "counted only through the messages PETSc logged at 2 ranks."
+          + (f" The KSP law is the ponded box's; on the zoned dam the same preconditioner "
+             f"needed up to {max(r['linear_iterations'] / r['nonlinear_iterations'] for r in dam):.0f}"
+             " GMRES iterations per Newton iteration (table above), so the KSP part of a dam's "
+             "Newton iteration can be several times the one modelled here." if dam else ""),
+          ""]
     ex = res.get("muskat_explicit_steps")
     if ex:
         steps = ex["steps"] * N_DAM / ex["n_particles"]

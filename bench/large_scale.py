@@ -421,6 +421,18 @@ def write_doc(res: dict):
                      f"{per('implicit_residual')} | {per('implicit_jacobian')} | "
                      f"{per('PCSetUp')} | {per('KSPSolve')} | {r['run_wall']:.1f} |")
         L.append("")
+        ok = [r for r in sol if "error" not in r]
+        both = sorted({r["particles"] for r in ok if r["pc_name"] == DEFAULT_LARGE}
+                      & {r["particles"] for r in ok if r["pc_name"].startswith("ILU")})
+        if both:
+            n = both[-1]
+            w = {r["pc_name"]: r["run_wall"] for r in ok if r["particles"] == n}
+            L += [f"At {n:,} particles ILU takes {w['ILU / block Jacobi']:.0f} s against "
+                  f"{w[DEFAULT_LARGE]:.0f} s for the default GAMG: with dt = 1e-3 day this "
+                  "scene's Jacobian is dominated by its storage diagonal, where one-level "
+                  "ILU is cheap; the default is chosen for dams at large steps (next section), "
+                  "where ILU's iterations grow like 1/dx. `-pc_type bjacobi` (or `ilu` on one "
+                  "rank) restores it.", ""]
     ds = res.get("dam_solver", [])
     if ds:
         L += ["## The linear solver on a dam at a large time step", "",
@@ -454,8 +466,8 @@ def write_doc(res: dict):
         L += ["## The zoned dam to steady state", "",
               "`cases/zoned_dam.py` (a 40 m × 10 m embankment, clay core 100× less permeable "
               "than the shells, reservoir 8.5 m, seepage faces, first filling from a water table "
-              "at 0.5 m) with its defaults: Newton, backward Euler from dt = 1e-3 day to "
-              "400 days, 20 outputs, 2 ranks, sphpetsc's default preconditioner for the size "
+              "at 0.5 m) with its defaults: Newton, backward Euler from dt = 1e-3 day × "
+              "min(1, (dx / 0.1)²) to 400 days, 20 outputs, 2 ranks, sphpetsc's default preconditioner for the size "
               "(GAMG with SOR) unless the PC column says otherwise. "
               "*steady*: the storage change over the last 20 days relative to the through-flow "
               "(`storage_rate_rel`); *q*: seepage outflow over the last interval.", "",
