@@ -152,3 +152,14 @@ class Spring:
         _finite_number(boundary, self.kind, "H_max", self.H_max)
 
 
+
+
+def make_condition(condition, **params):
+    """A boundary condition object: ``condition`` itself, or the registered condition of that
+    name built with ``params`` (``Scene.add_condition``, ``DomainScene.add_condition``)."""
+    if isinstance(condition, str):
+        if condition not in BOUNDARY_CONDITIONS:
+            raise InputError(f"unknown boundary condition {condition!r}; valid: "
+                             f"{', '.join(BOUNDARY_CONDITIONS)}")
+        condition = BOUNDARY_CONDITIONS[condition](**params)
+    return condition

@@ -32,7 +32,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import InputError
-from .conditions import BOUNDARY_CONDITIONS
+from .conditions import make_condition
 from .geometry import Domain
 from .materials import Material
 from .selectors import ParticleView, Selector, as_selector
@@ -193,12 +193,7 @@ class DomainScene:
 
     def add_condition(self, boundary: str, condition, **params):
         """Add a boundary condition: an object, or a registered name with its parameters."""
-        if isinstance(condition, str):
-            if condition not in BOUNDARY_CONDITIONS:
-                raise InputError(f"unknown boundary condition {condition!r}; valid: "
-                                 f"{', '.join(BOUNDARY_CONDITIONS)}")
-            condition = BOUNDARY_CONDITIONS[condition](**params)
-        self.conditions.append((boundary, condition))
+        self.conditions.append((boundary, make_condition(condition, **params)))
 
     @property
     def interface_cut(self):

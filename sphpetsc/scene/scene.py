@@ -13,7 +13,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..sph import operators as ops
-from .conditions import BOUNDARY_CONDITIONS
+from .conditions import BOUNDARY_CONDITIONS, make_condition
 from .materials import Material
 
 if TYPE_CHECKING:
@@ -154,12 +154,7 @@ class Scene:
 
     def add_condition(self, boundary: str, condition, **params):
         """Add a boundary condition: an object, or a registered name with its parameters."""
-        if isinstance(condition, str):
-            if condition not in BOUNDARY_CONDITIONS:
-                raise InputError(f"unknown boundary condition {condition!r}; valid: "
-                                 f"{', '.join(BOUNDARY_CONDITIONS)}")
-            condition = BOUNDARY_CONDITIONS[condition](**params)
-        self.conditions.append((boundary, condition))
+        self.conditions.append((boundary, make_condition(condition, **params)))
 
     def validate(self):
         """Check everything before any stepping starts; raise :class:`InputError`."""
@@ -208,20 +203,12 @@ class Scene:
         return self.interfaces
 
     def _check_overlaps(self):
-        """Boundaries with conditions may not share particles (unless :attr:`precedence`)."""
-        n = len(self.points)
+        """Boundaries with conditions may not share particles (unless :attr:`precedence`).
+        One condition per boundary and the precedence names are checked by
+        :func:`check_common` before this runs."""
         with_cond: dict[str, list[str]] = {}
         for bname, cond in self.conditions:
             with_cond.setdefault(bname, []).append(cond.kind)
-        for bname, kinds in with_cond.items():
-            if len(kinds) > 1:
-                raise InputError(f"boundary {bname!r} has {len(kinds)} conditions "
-                                 f"({', '.join(kinds)}); give each its own boundary (a flux "
-                                 f"boundary limits itself with Flux(ponding=True))")
-        for name in self.precedence:
-            if name not in self.boundaries:
-                raise InputError(f"precedence names unknown boundary {name!r}; boundaries: "
-                                 f"{', '.join(sorted(self.boundaries))}")
         names = list(with_cond)
         masks = {b: np.asarray(self.boundaries[b], bool) for b in names}
         for i, a in enumerate(names):
@@ -240,7 +227,6 @@ class Scene:
                     raise InputError(f"boundary {b!r} ({with_cond[b][0]}) includes mirror "
                                      f"particles (ids {', '.join(map(str, bad[:8]))}): eq. (74) "
                                      f"particles copy their soil particle and carry no condition")
-        del n
 
     def condition_masks(self) -> dict[str, np.ndarray]:
         """The particles each condition acts on, after :attr:`precedence` (disjoint)."""
