@@ -39,17 +39,23 @@ def _assembled(sim, h):
     return dense
 
 
-@pytest.mark.parametrize("aniso", [False, True])
-def test_newton_jacobian_matches_finite_differences(aniso):
-    """The analytic Jacobian (incl. dk/dh and the eq. 57 correction) vs FD of the residual."""
-    rng = np.random.default_rng(0)
-    x = rng.uniform(0, 1, (60, 2))
-    soil = from_name("van_genuchten_mualem", S_sat=1.0, S_res=0.02, g_a=2.24, g_n=2.286, g_l=0.5)
+def _random_scene(seed, soil, aniso):
+    """60 random particles in the unit square, one van Genuchten material (anisotropic: k_sat
+    ratio 0.3 at 30 degrees), a top boundary."""
+    x = np.random.default_rng(seed).uniform(0, 1, (60, 2))
     k = permeability_tensor(1.0, 0.3, 30.0) if aniso else 1.0
     sc = Scene(points=x, volumes=1 / 60, h=1.3 * np.sqrt(1 / 60) * 1.3,
                boundaries={"top": x[:, 1] > 0.9}, initial=lambda p: -1 - p[:, 1],
                output_times=[0.1])
     sc.set_material(0, Material(soil=soil, k_sat=k, porosity=0.36, storage=1e-3, dim=2))
+    return x, sc
+
+
+@pytest.mark.parametrize("aniso", [False, True])
+def test_newton_jacobian_matches_finite_differences(aniso):
+    """The analytic Jacobian (incl. dk/dh and the eq. 57 correction) vs FD of the residual."""
+    soil = from_name("van_genuchten_mualem", S_sat=1.0, S_res=0.02, g_a=2.24, g_n=2.286, g_l=0.5)
+    x, sc = _random_scene(0, soil, aniso)
     sim = ImplicitSolver(sc, method="newton")
     h = -1.0 - x[:, 1] + 0.3 * np.sin(5 * x[:, 0])
     sim.h_old = h - 0.05
@@ -60,6 +66,32 @@ def test_newton_jacobian_matches_finite_differences(aniso):
     assert np.abs(Ja - Jf).max() < 1e-5 * np.abs(Jf).max()
     if aniso:
         assert (0, 1) in sim.pb.ops.W
+
+
+@pytest.mark.parametrize("aniso", [False, True])
+def test_jacobian_after_residual_reuses_its_state_exactly(aniso):
+    """SNES evaluates J where it last evaluated F; the Jacobian then keeps that state and adds
+    only dk_r/dh and dC/dh. The Mat must be the one a fresh evaluation gives, bit for bit
+    (h form, Newton: both derivatives; g_n < 2: the capped near-saturation derivative)."""
+    soil = from_name("van_genuchten_mualem", S_sat=1.0, S_res=0.06, g_a=3.4, g_n=1.38, g_l=1.25)
+    x, sc = _random_scene(1, soil, aniso)
+    sim = ImplicitSolver(sc, method="newton")
+    sim.form = "h"  # both derivatives (the mixed form needs no dC/dh)
+    h = -0.3 - x[:, 1] + 0.3 * np.sin(5 * x[:, 0])
+    h[:5] = -1e-8  # inside the cap
+    sim.h_old = h - 0.05
+    sim.theta_old = sim.pb.state(sim.h_old.copy()).water
+    sim.dt, sim.t_new = 0.01, 0.01
+    sim._residual(None, sim.p.global_vector(h), sim.p.global_vector())
+    kept = sim._last_state
+    reused = _assembled(sim, h)
+    assert kept.dkr is not None and np.any(kept.dC != 0)  # the reuse path was taken
+    sim._last_state = None
+    fresh = _assembled(sim, h)
+    np.testing.assert_array_equal(reused, fresh)
+    sim._residual(None, sim.p.global_vector(h), sim.p.global_vector())
+    other = _assembled(sim, h + 1e-3)  # another h: a fresh state, not the kept one
+    assert np.abs(other - fresh).max() > 0
 
 
 METHODS = ["picard", "modified-picard", "newton"]
@@ -169,20 +201,29 @@ def _small_implicit_scene():
     return sc
 
 
-def test_large_runs_default_to_gamg_with_sor_smoothing(monkeypatch, tmp_path):
-    """From AMG_FROM particles the default PC is GAMG with SOR smoothing (set as option
-    defaults, removed at the end of the run); below, ILU/block Jacobi; -pc_type wins."""
+@pytest.mark.parametrize("has_hypre", [True, False])
+def test_large_runs_default_to_amg(monkeypatch, tmp_path, has_hypre):
+    """From AMG_FROM particles the default PC is BoomerAMG where PETSc has hypre, otherwise
+    GAMG with SOR smoothing (set as option defaults, removed at the end of the run); below,
+    ILU/block Jacobi; -pc_type wins."""
     from sphpetsc.time import implicit
 
+    if has_hypre and not PETSc.Sys.hasExternalPackage("hypre"):
+        pytest.skip("this PETSc has no hypre")
     opts = PETSc.Options()
     small = ImplicitSolver(_small_implicit_scene(), method="newton")
     assert small.snes.getKSP().getPC().getType() in ("ilu", "bjacobi")
     monkeypatch.setattr(implicit, "AMG_FROM", 100)
+    if not has_hypre:
+        monkeypatch.setattr(implicit, "AMG_PREFERRED", "no-such-package")
     sim = ImplicitSolver(_small_implicit_scene(), method="newton")
-    assert sim.snes.getKSP().getPC().getType() == "gamg"
-    assert opts.getString("mg_levels_pc_type") == "sor"
+    want = "hypre" if has_hypre else "gamg"
+    assert sim.snes.getKSP().getPC().getType() == want
+    assert opts.hasName("mg_levels_pc_type") == (not has_hypre)
+    if not has_hypre:
+        assert opts.getString("mg_levels_pc_type") == "sor"
     s = sim.run(tmp_path / "amg")
-    assert s["pc_type"] == "gamg" and "gamg" in s["pc_default"]
+    assert s["pc_type"] == want and want in s["pc_default"]
     assert s["linear_iterations"] > 0 and s["water_balance_ok"]
     assert not any("mg_levels" in u for u in s.get("unused_options", []))
     assert not opts.hasName("mg_levels_pc_type")  # cleared: no leak into the next solver

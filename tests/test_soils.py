@@ -84,6 +84,20 @@ def test_state_fast_paths_agree(soil):
                                   full.drelative_permeability_dh[:-2])
 
 
+def test_newton_terms_equal_state_and_second_derivative(soil):
+    """The Jacobian's derivative-only evaluation gives the very numbers of state() and
+    d2saturation_dh2() (the Newton Jacobian after a residual relies on it), wet, near
+    saturation (the n < 2 cap) and dry, with and without the all-unsaturated fast path."""
+    for h in (np.concatenate([H_TEST, [0.0, 0.5, -1e-9]]), H_TEST):
+        dkr, d2 = soil.newton_terms(h, second=True)
+        np.testing.assert_array_equal(dkr, soil.state(h).drelative_permeability_dh)
+        np.testing.assert_array_equal(d2, soil.d2saturation_dh2(h))
+        dkr1, none = soil.newton_terms(h)
+        np.testing.assert_array_equal(dkr1, dkr)
+        assert none is None
+        assert np.any(dkr > 0) and np.any(d2 != 0)
+
+
 def test_state_matches_individual_functions(soil):
     state = soil.state(H_TEST)
     np.testing.assert_array_equal(state.saturation, soil.saturation(H_TEST))

@@ -322,6 +322,15 @@ class SeepageProblem:
             self.retention.apply(st, derivatives=derivatives, second=second)
         return st
 
+    def add_derivatives(self, st: State, *, second: bool = False) -> State:
+        """Give a state of :meth:`state` (``derivatives=False``) its dk_r/dh and dC/dh, in place:
+        the same numbers as ``state(h, derivatives=True, second=second)``."""
+        n = len(st.h)
+        st.dkr, st.dC = np.zeros(n), np.zeros(n)
+        if self.retention is not None:
+            self.retention.apply_derivatives(st, second=second)
+        return st
+
     def _mirror(self, st: State, Hvec: PETSc.Vec):
         """Eq. (74): mirror particles take H and k of their soil particle (collective)."""
         if self._mirror_scatter is None:

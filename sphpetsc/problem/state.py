@@ -49,3 +49,14 @@ class Retention:
                 st.dkr[idx] = s.drelative_permeability_dh
             if second:
                 st.dC[idx] = n * soil.d2saturation_dh2(st.h[idx])
+
+    def apply_derivatives(self, st: State, *, second: bool = False):
+        """Add dk_r/dh (and, with ``second``, dC/dh) to a state :meth:`apply` has filled at the
+        same h: the Newton Jacobian after the residual (its values are not recomputed)."""
+        for soil, n, idx in self.parts:
+            if not len(idx):
+                continue
+            dkr, d2 = soil.newton_terms(st.h[idx], second=second)
+            st.dkr[idx] = dkr
+            if second:
+                st.dC[idx] = n * d2

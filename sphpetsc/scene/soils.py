@@ -158,6 +158,15 @@ class SoilModel:
         eps = 1e-7 * np.maximum(1.0, np.abs(h_arr))
         return (self.dsaturation_dh(h_arr + eps) - self.dsaturation_dh(h_arr - eps)) / (2 * eps)
 
+    def newton_terms(self, h: ArrayLike, *, second: bool = False
+                     ) -> tuple[FloatArray, FloatArray | None]:
+        r""":math:`dk_r/dh` and, with ``second``, :math:`d^2S_r/dh^2` (else None): what a Newton
+        Jacobian adds to a state the residual has already evaluated at the same ``h``. This
+        default calls :meth:`state` and :meth:`d2saturation_dh2`; a model overrides it to share
+        intermediates."""
+        dkr = self.state(h, derivatives=True).drelative_permeability_dh
+        return dkr, (self.d2saturation_dh2(h) if second else None)
+
     def saturation(self, h: ArrayLike) -> FloatArray:
         r"""Degree of saturation :math:`S_r(h) = S_{res} + (S_{sat} - S_{res}) S_e(h)`."""
         return self.state(h, derivatives=False).saturation
@@ -322,6 +331,43 @@ class VanGenuchtenMualem(SoilModel, name="van_genuchten_mualem", aliases=("vgm",
             drelative_permeability_dh=dkr,
         )
 
+    def newton_terms(self, h: ArrayLike, *, second: bool = False
+                     ) -> tuple[FloatArray, FloatArray | None]:
+        """dk_r/dh and d²S_r/dh² from one set of logarithms: the same numbers as :meth:`state`
+        and :meth:`d2saturation_dh2` (same operations on the same, capped, suction), without
+        the values the residual has already computed."""
+        h_arr, sel, log_x, u, L, lomw = self._capped(h)
+        n, m, l = self.g_n, self.m, self.g_l
+        dkr = np.zeros_like(h_arr)
+        log_Se = -m * L
+        B = -np.expm1(m * lomw)
+        log_c = np.log(self.g_a * (n - 1.0))
+        dSe_over_Se = np.exp(log_c + m * u - (m + 1.0) * L - log_Se)
+        dSe_over_x = np.exp(log_c + m * u - log_x - (m + 1.0) * L)
+        dkr[sel] = np.exp(l * log_Se) * B * (l * B * dSe_over_Se + 2.0 * dSe_over_x)
+        return dkr, (self._second(h_arr, sel, log_x, u, L) if second else None)
+
+    def _capped(self, h: ArrayLike):
+        """h, the unsaturated selection and the logarithms of the suction x = g_a|h|, capped
+        at g_a h_cap for g_n < 2: what the derivatives are evaluated at."""
+        h_arr, unsaturated = _split(h)
+        sel = slice(None) if (h_arr.ndim and unsaturated.all()) else unsaturated
+        x = np.clip(-self.g_a * h_arr[sel], _MIN_SCALED_SUCTION, _MAX_SCALED_SUCTION)
+        log_x = np.log(x)
+        if self.g_n < 2.0:
+            log_x = np.maximum(log_x, np.log(self.g_a * self.h_cap))
+        u = self.g_n * log_x
+        L, lomw = self._logs(u)
+        return h_arr, sel, log_x, u, L, lomw
+
+    def _second(self, h_arr, sel, log_x, u, L) -> FloatArray:
+        n, m = self.g_n, self.m
+        out = np.zeros_like(h_arr)
+        base = (n - 2.0) * log_x - (m + 2.0) * L
+        c2 = (self.S_sat - self.S_res) * self.g_a * self.g_a * (n - 1.0)
+        out[sel] = -c2 * ((n - 1.0) * np.exp(base) - n * np.exp(base + u))
+        return out
+
     def d2saturation_dh2(self, h: ArrayLike) -> FloatArray:
         r"""Analytic second derivative, 0 for :math:`h \ge 0`:
 
@@ -331,20 +377,8 @@ class VanGenuchtenMualem(SoilModel, name="van_genuchten_mualem", aliases=("vgm",
 
         evaluated in logarithms (no overflow when dry); for :math:`g_n < 2` it is unbounded as
         :math:`h \to 0^-` and is evaluated at :math:`-h_{cap}` there, like dk_r/dh."""
-        h_arr, unsaturated = _split(h)
-        n, m = self.g_n, self.m
-        out = np.zeros_like(h_arr)
-        sel = slice(None) if (h_arr.ndim and unsaturated.all()) else unsaturated
-        x = np.clip(-self.g_a * h_arr[sel], _MIN_SCALED_SUCTION, _MAX_SCALED_SUCTION)
-        log_x = np.log(x)
-        if n < 2.0:
-            log_x = np.maximum(log_x, np.log(self.g_a * self.h_cap))
-        u = n * log_x
-        L, _ = self._logs(u)
-        base = (n - 2.0) * log_x - (m + 2.0) * L
-        c2 = (self.S_sat - self.S_res) * self.g_a * self.g_a * (n - 1.0)
-        out[sel] = -c2 * ((n - 1.0) * np.exp(base) - n * np.exp(base + u))
-        return out
+        h_arr, sel, log_x, u, L, _ = self._capped(h)
+        return self._second(h_arr, sel, log_x, u, L)
 
 
 @dataclass(frozen=True, kw_only=True)

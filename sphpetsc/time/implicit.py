@@ -81,11 +81,15 @@ _EV_STEP = PETSc.Log.Event("implicit_step")
 #: sphpetsc.sph.assembly): MatAXPY adds value arrays. Measured, 22,500 particles, Newton: MatAXPY
 #: 3.78 s of a 9.7 s run with SUBSET_NONZERO_PATTERN
 _SAME = PETSc.Mat.Structure.SAME_NONZERO_PATTERN
-#: from this many particles the default preconditioner is GAMG (smoothed aggregation) with
-#: SOR smoothing instead of ILU / block Jacobi: measured on the Muskat dam, dt = 0.05 day,
-#: ILU needs 122, 261, ~550 GMRES iterations per Newton step at 1.3e4, 5.2e4, 2.1e5
-#: particles, GAMG 22-40 (docs/scaling.md); at 1.3e4 both take the same wall time
+#: from this many particles the default preconditioner is algebraic multigrid instead of ILU /
+#: block Jacobi: measured on the Muskat dam, dt = 0.05 day, ILU needs 122, 261, ~550 GMRES
+#: iterations per Newton step at 1.3e4, 5.2e4, 2.1e5 particles, AMG 13-28 (docs/scaling.md);
+#: at 1.3e4 both take the same wall time
 AMG_FROM = 20_000
+#: BoomerAMG when PETSc has hypre: on the zoned dam (cases/zoned_dam.py, 2 ranks, to steady
+#: state) 7.2 / 7.4 GMRES iterations per Newton iteration at 2.3e4 / 9.2e4 particles against
+#: 28.6 / 47.2 with GAMG + SOR, 8.6 s / 42 s against 14 s / 128 s, the same Newton iterations
+AMG_PREFERRED = "hypre"
 GAMG_DEFAULTS = {"mg_levels_ksp_type": "richardson", "mg_levels_pc_type": "sor"}
 
 
@@ -201,8 +205,14 @@ class ImplicitSolver:
         self.J = pb.ops.G[0].duplicate(copy=False)  # pattern: all pairs + diagonal
         self.J.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
         self.J.setOption(PETSc.Mat.Option.KEEP_NONZERO_PATTERN, True)  # zeroRows keeps it
-        self._Wtmp = {c: pb.ops.W[c].duplicate(copy=True) for c in pb.ops.components}
-        self._Gtmp = pb.ops.G[0].duplicate(copy=True)
+        if pb.ops.laplacian_only:
+            # the constant W_H of the residual, built now so that its transient work Mat is
+            # freed before J exists (one Mat less at the peak)
+            pb.ops.laplacian_head_operator(pb.correct.getArray(readonly=True))
+        # J, W, W_H and the G share one pattern; a Jacobian needs one scratch Mat of it, made
+        # for the assembly and freed before PCSetUp (_scratch_mat): the AMG hierarchy reuses
+        # its memory (measured at 2.5e5 particles, ponded box: peak 3,847 -> see docs/scaling.md)
+        self._scratch = None
         snes = PETSc.SNES().create(comm=self.comm)
         snes.setFunction(self._residual, p.global_vector())
         snes.setJacobian(self._jacobian, self.J, self.J)
@@ -220,7 +230,8 @@ class ImplicitSolver:
         ksp = snes.getKSP()
         ksp.setType("gmres")
         large = p.n_global >= AMG_FROM
-        ksp.getPC().setType("gamg" if large else ("bjacobi" if self.comm.size > 1 else "ilu"))
+        amg = AMG_PREFERRED if PETSc.Sys.hasExternalPackage(AMG_PREFERRED) else "gamg"
+        ksp.getPC().setType(amg if large else ("bjacobi" if self.comm.size > 1 else "ilu"))
         ksp.setTolerances(rtol=1e-10)
         snes.setFromOptions()
         if getattr(self, "_ls_default_set", False):
@@ -235,8 +246,12 @@ class ImplicitSolver:
                 if not opts.hasName(pre + key):
                     opts[pre + key] = value
                     self._amg_defaults.append(pre + key)
-        self.pc_default = ("gamg (SOR smoothing), the default from "
-                           f"{AMG_FROM:,} particles" if large else None)
+        self.pc_default = None
+        if large:
+            self.pc_default = (f"hypre (BoomerAMG), the default from {AMG_FROM:,} particles"
+                               if amg == "hypre" else
+                               f"gamg (SOR smoothing), the default from {AMG_FROM:,} particles "
+                               "(this PETSc has no hypre)")
         self.snes = snes
         self._x = p.global_vector()
         self._work = [p.global_vector() for _ in range(4)]
@@ -306,7 +321,14 @@ class ImplicitSolver:
             pb, p = self.pb, self.p
             h = x.getArray(readonly=True)
             newton = self.jacobian == "newton"
-            st = pb.state(h.copy(), derivatives=newton, second=newton and self.form == "h")
+            second = newton and self.form == "h"
+            last = getattr(self, "_last_state", None)
+            if last is not None and last.dkr is None and np.array_equal(last.h, h):
+                # SNES evaluates J where it last evaluated F: keep that state's S_r, k_r, C~
+                # and add only the derivatives (a local choice: no collective depends on it)
+                st = pb.add_derivatives(last, second=second) if newton else last
+            else:
+                st = pb.state(h.copy(), derivatives=newton, second=second)
             pb._mirror(st, pb._H)
             kvec, diag, tmp = self._work[1], self._work[2], self._work[3]
             if pb.ops.laplacian_only:
@@ -324,7 +346,7 @@ class ImplicitSolver:
                 kc = st.kr * ksat_c
                 kvec.getArray()[:] = kc
                 W = pb.ops.W[c]
-                Wt = self._Wtmp[c]
+                Wt = self._scratch_mat()
                 # -0.5 [diag(k) W + W diag(k)] ; diagonal +0.5 (k W1 + W k)
                 W.copy(Wt, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
                 Wt.diagonalScale(kvec, None)
@@ -342,11 +364,12 @@ class ImplicitSolver:
                 if self.jacobian == "newton":
                     self._newton_k_terms(c, fac, st, ksat_c, Hv, P, diag, corr_mask)
             if pb.ops.corr[pb.ops.components[0]] is not None:
+                Gt = self._scratch_mat()
                 for m in range(p.dim):
-                    pb.ops.G[m].copy(self._Gtmp, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+                    pb.ops.G[m].copy(Gt, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
                     tmp.getArray()[:] = b[m]
-                    self._Gtmp.diagonalScale(tmp, None)
-                    P.axpy(1.0, self._Gtmp, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+                    Gt.diagonalScale(tmp, None)
+                    P.axpy(1.0, Gt, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
             dte = self.theta * self.dt
             acc = st.C / dte
             if self.form == "h" and self.jacobian == "newton":
@@ -355,9 +378,18 @@ class ImplicitSolver:
             P.setDiagonal(diag, addv=PETSc.InsertMode.ADD_VALUES)
             return self._finish_jacobian(J, P)
 
+    def _scratch_mat(self) -> PETSc.Mat:
+        """The work Mat of a Jacobian assembly (pattern of J; made on first use, collective)."""
+        if self._scratch is None:
+            self._scratch = self.pb.ops.G[0].duplicate(copy=False)
+        return self._scratch
+
     def _finish_jacobian(self, J, P) -> bool:
         """Assemble P and turn the prescribed, active and mirror rows algebraic (collective)."""
         pb, p = self.pb, self.p
+        if self._scratch is not None:  # every rank made it: the same branch on every rank
+            self._scratch.destroy()
+            self._scratch = None
         P.assemble()
         rows = np.flatnonzero((pb.fixed & ~pb.mirror) | self.active | pb.mirror)
         P.zeroRows((p.rows[rows]).astype(PETSc.IntType), diag=1.0)
@@ -393,7 +425,7 @@ class ImplicitSolver:
         c = ops_.components[0]
         W = ops_.W[c]
         WH = ops_.laplacian_head_operator(pb.correct.getArray(readonly=True))
-        Wt = self._Wtmp[c]
+        Wt = self._scratch_mat()
         kvec, diag, tmp = self._work[1], self._work[2], self._work[3]
         k = st.kr * pb.ksat[:, 0, 0]
         r = ops_.rowsum[c].getArray(readonly=True)
@@ -442,7 +474,7 @@ class ImplicitSolver:
         pb, p = self.pb, self.p
         dk = st.dkr * ksat_c
         W = pb.ops.W[c]
-        Wt = self._Wtmp[c]
+        Wt = self._scratch_mat()
         tmp, kvec = self._work[3], self._work[1]
         W.mult(Hv, tmp)
         H = st.H
