@@ -45,14 +45,15 @@ PCS = {
     "ILU / block Jacobi": ["-pc_type", "bjacobi"],
     "GAMG, Chebyshev/Jacobi smoothing (PETSc's defaults)": [
         "-pc_type", "gamg", "-mg_levels_ksp_type", "chebyshev", "-mg_levels_pc_type", "jacobi"],
-    "GAMG, SOR smoothing (sphpetsc's default from 20,000 particles)": ["-pc_type", "gamg"],
-    "hypre BoomerAMG": ["-pc_type", "hypre"],
+    "GAMG, SOR smoothing (sphpetsc's default without hypre)": ["-pc_type", "gamg"],
+    "hypre BoomerAMG (sphpetsc's default from 20,000 particles)": ["-pc_type", "hypre"],
 }
-DEFAULT_LARGE = "GAMG, SOR smoothing (sphpetsc's default from 20,000 particles)"
+DEFAULT_LARGE = "hypre BoomerAMG (sphpetsc's default from 20,000 particles)"
+GAMG_SOR = "GAMG, SOR smoothing (sphpetsc's default without hypre)"
 #: the Muskat dam at a large step: where ILU's iteration count grows like 1/dx
 DAM_DX = {"ILU / block Jacobi": (0.02, 0.01, 0.005),
-          DEFAULT_LARGE: (0.02, 0.01, 0.005, 0.0025),
-          "hypre BoomerAMG": (0.02, 0.01, 0.005, 0.0025)}
+          GAMG_SOR: (0.02, 0.01, 0.005, 0.0025),
+          DEFAULT_LARGE: (0.02, 0.01, 0.005, 0.0025)}
 
 
 def run(np_: int, args: list[str], timeout: float = 7200) -> dict:
@@ -265,6 +266,9 @@ def main():
         for dx in ((0.5, 0.25) if a.quick else (0.25, 0.1, 0.05, 0.025)):
             results["dam"].append(dam_run(dx, timeout=7200))
             save()
+        for dx in ((0.25,) if a.quick else (0.1, 0.05)):  # the default without hypre
+            results["dam"].append(dam_run(dx, timeout=7200, options=["-pc_type", "gamg"]))
+            save()
     if "big_dam" in only:  # deliverable 4: >= 4e6 particles on 2 ranks to steady state
         results["big_dam"] = [dam_run(a.big_dam_dx, timeout=a.big_dam_timeout, log=True,
                                       options=a.big_dam_options.split())]
@@ -422,13 +426,41 @@ def write_doc(res: dict):
                      f"{per('PCSetUp')} | {per('KSPSolve')} | {r['run_wall']:.1f} |")
         L.append("")
         ok = [r for r in sol if "error" not in r]
+        big = [r for r in ok if r["pc_name"] == DEFAULT_LARGE and "solver_mats" in r["bytes"]]
+        if big:  # deliverable 3 for the implicit path: where the bytes go
+            r = max(big, key=lambda r: r["particles"])
+            n, ranks, b, ph = r["particles"], r["ranks"], r["bytes"], r["rss_mib"]
+            cur = r["held_mib"]
+            per_rank = n / ranks
+            mib = 2.0 ** 20
+            rows = [("Python, numpy, PETSc and MPI at start", cur["start"] * mib),
+                    ("operator Mats (G_x, G_y, W)", b["mats"]),
+                    ("particle arrays", b["particle_arrays"]),
+                    ("the rest of the problem (its arrays and Vecs, allocator slack)",
+                     (cur["problem"] - cur["start"]) * mib - b["mats"] - b["particle_arrays"]),
+                    ("the solver's Mats (J and the constant W_H)", b["solver_mats"]),
+                    ("the rest of the solver's set-up (SNES/KSP Vecs, W_H's freed work Mat)",
+                     (cur["solver"] - cur["problem"]) * mib - b["solver_mats"]),
+                    ("stepping, at its peak: the Jacobian's scratch Mat, the preconditioner, "
+                     "Krylov Vecs, retention arrays", (ph["steps"] - cur["solver"]) * mib)]
+            L += [f"Where the bytes go, implicit Newton with {r['pc_name']}, N = {n:,} on "
+                  f"{ranks} ranks (per rank, MAX over ranks; held = the resident set at the end "
+                  "of each phase, the last row up to the run's peak `ru_maxrss`):", "",
+                  "| item | bytes/rank | bytes/particle |", "|---|---:|---:|"]
+            for name, v in rows:
+                L.append(f"| {name} | {v:,.0f} | {v / per_rank:,.0f} |")
+            L += [f"| **peak RSS** | **{ph['steps'] * mib:,.0f}** | "
+                  f"**{ph['steps'] * mib / per_rank:,.0f}** |",
+                  f"| (set-up's own peak, neighbour search and assembly; not held) | "
+                  f"{ph['problem'] * mib:,.0f} | {ph['problem'] * mib / per_rank:,.0f} |", ""]
         both = sorted({r["particles"] for r in ok if r["pc_name"] == DEFAULT_LARGE}
                       & {r["particles"] for r in ok if r["pc_name"].startswith("ILU")})
         if both:
             n = both[-1]
             w = {r["pc_name"]: r["run_wall"] for r in ok if r["particles"] == n}
             L += [f"At {n:,} particles ILU takes {w['ILU / block Jacobi']:.0f} s against "
-                  f"{w[DEFAULT_LARGE]:.0f} s for the default GAMG: with dt = 1e-3 day this "
+                  f"{w[DEFAULT_LARGE]:.0f} s for the default BoomerAMG and "
+                  f"{w.get(GAMG_SOR, float('nan')):.0f} s for GAMG: with dt = 1e-3 day this "
                   "scene's Jacobian is dominated by its storage diagonal, where one-level "
                   "ILU is cheap; the default is chosen for dams at large steps (next section), "
                   "where ILU's iterations grow like 1/dx. `-pc_type bjacobi` (or `ilu` on one "
@@ -440,7 +472,8 @@ def write_doc(res: dict):
               "GMRES iterations of each of the first six Newton iterations (KSP rtol 1e-10). "
               "With k dt / dx² ≫ C̃ the Jacobian is an elliptic operator: one-level ILU needs "
               "iterations growing like 1/dx, AMG does not. This is why sphpetsc switches its "
-              "default preconditioner to GAMG from 20,000 particles.", "",
+              "default preconditioner to AMG from 20,000 particles (BoomerAMG where PETSc has "
+              "hypre, GAMG otherwise).", "",
               "| dx [m] | N | preconditioner | GMRES iterations per Newton iteration | mean | "
               "wall [s] |", "|---:|---:|---|---|---:|---:|"]
         for r in sorted(ds, key=lambda r: (r["pc_name"], -r["dx"])):
@@ -468,14 +501,14 @@ def write_doc(res: dict):
               "than the shells, reservoir 8.5 m, seepage faces, first filling from a water table "
               "at 0.5 m) with its defaults: Newton, backward Euler from dt = 1e-3 day × "
               "min(1, (dx / 0.1)²) to 400 days, 20 outputs, 2 ranks, sphpetsc's default preconditioner for the size "
-              "(GAMG with SOR) unless the PC column says otherwise. "
+              "(BoomerAMG) unless the PC column says otherwise. "
               "*steady*: the storage change over the last 20 days relative to the through-flow "
               "(`storage_rate_rel`); *q*: seepage outflow over the last interval.", "",
               "| dx [m] | N | PC | t reached [day] | steps | rejected | Newton its | KSP its | "
               "KSP/Newton | balance | steady | q [m²/day] | peak/rank [MiB] | B/particle | "
               "wall [s] |",
               "|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
-        for r in sorted(dams, key=lambda r: r["n_particles"]):
+        for r in sorted(dams, key=lambda r: (r["n_particles"], r["pc_type"] != "hypre")):
             mem = r.get("peak_memory_mib") or {}
             L.append(f"| {r['dx']:.4g} | {r['n_particles']:,} | {r['pc_type']} | "
                      f"{r['t_end']:g}{'' if r['status'] == 'completed' else ' (' + r['status'] + ')'} | {r['steps']} | "

@@ -56,9 +56,12 @@ def main():
     res = {"kind": args.kind, "n_requested": n, "ranks": comm.size}
     phases = {"start": rss_mib()}
 
+    held = {"start": current_mib()}  # the resident set at the end of each phase
+
     def mark(name):
         comm.Barrier()
         phases[name] = rss_mib()
+        held[name] = current_mib()
 
     if args.kind == "generate":
         from sphpetsc.scene.geometry import Domain
@@ -179,6 +182,10 @@ def main():
             sim = ImplicitSolver(pb, dt0=1e-3, dt_max=1e-3)
             sim.grow = 1.0
             mark("solver")
+            # the implicit solver's own Mats: J and (isotropic) the constant W_H of the residual
+            own = [sim.J] + ([pb.ops._WH] if getattr(pb.ops, "_WH", None) is not None else [])
+            res["bytes"]["solver_mats"] = comm.allreduce(
+                float(sum(A.getInfo(local)["nz_allocated"] for A in own) * 12.0), op=MPI.MAX)
             PETSc.Log.begin()
             t0 = time.perf_counter()
             s = sim.run(None, t_end=args.steps * 1e-3)
@@ -228,6 +235,7 @@ def main():
             mark("steps")
     res["rss_mib"] = {k: comm.allreduce(v, op=MPI.MAX) for k, v in phases.items()}
     res["rss_mib_per_rank"] = comm.allgather(phases)
+    res["held_mib"] = {k: comm.allreduce(v, op=MPI.MAX) for k, v in held.items()}
     res["current_mib"] = comm.allreduce(current_mib(), op=MPI.MAX)
     if comm.rank == 0:
         print("JSON " + json.dumps(res), flush=True)
