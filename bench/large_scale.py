@@ -150,6 +150,9 @@ def main():
                     "iteration on the zoned dam at 2.3e4 particles against 28 with GAMG)")
     ap.add_argument("--big-dam-timeout", type=float, default=4 * 3600,
                     help="s; then SIGUSR1: the run stops with a checkpoint and its summary")
+    ap.add_argument("--solver-sizes", default=None,
+                    help="comma-separated N of the solver section to (re)measure; the rows "
+                    "of other sizes are kept from the JSON")
     ap.add_argument("--json", default=str(ROOT / "out" / "bench_large_scale.json"))
     a = ap.parse_args()
     only = set(a.only.split(","))
@@ -160,6 +163,7 @@ def main():
                "comm": {}, "memory": [], "generation": [], "solver": [], "output": [],
                "quality": [], "dam_solver": [], "dam": [], "big_dam": []}
     Path(a.json).parent.mkdir(parents=True, exist_ok=True)
+    old = {}
     if Path(a.json).is_file():
         old = json.loads(Path(a.json).read_text())
         for k in ("comm", "memory", "generation", "quality", "solver", "dam_solver", "output",
@@ -210,6 +214,11 @@ def main():
             save()
     if "solver" in only:
         sizes = [1e4, 1e5] if a.quick else [1e4, 1e5, 1e6, 4e6]
+        if a.solver_sizes:
+            sizes = [float(v) for v in a.solver_sizes.split(",")]
+            kept = [r for r in old.get("solver", [])
+                    if r.get("n_requested") is not None and r["n_requested"] not in sizes]
+            results["solver"] = kept
         for n in sizes:
             for name, opts in PCS.items():
                 if "Chebyshev" in name and n > 1.5e6:
@@ -221,7 +230,11 @@ def main():
                             "-seepage_progress", "1e9", "-ksp_max_it", "500", *opts],
                         timeout=3600)
                 r["pc_name"] = name
+                r.setdefault("n_requested", int(n))
                 results["solver"].append(r)
+                results["solver"].sort(key=lambda r: (r.get("n_requested", 0),
+                                                      list(PCS).index(r["pc_name"])
+                                                      if r.get("pc_name") in PCS else 99))
                 save()
     if "dam_solver" in only:
         results["dam_solver"] = []
