@@ -105,6 +105,10 @@ class RunRecorder:
         self.pb = pb
         sc, p = pb.scene, pb.p
         self.balance = {k: 0.0 for k in self.KEYS}
+        #: water exchanged through prescribed heads in both directions (the sum of the
+        #: magnitudes of the pair fluxes): the scale of the balance when in- and outflow
+        #: through prescribed heads cancel (steady flow between two reservoirs)
+        self.boundary_through = 0.0
         #: booked by the implicit solver (None: not measured)
         self.scheme_source = None
         self.storage0 = pb.storage(h0)
@@ -115,6 +119,7 @@ class RunRecorder:
         if resume is not None:
             rs = resume.state["recorder"]
             self.balance = dict(rs["balance"])
+            self.boundary_through = float(rs.get("boundary_through", 0.0))
             self.scheme_source = rs["scheme_source"]
             self.storage0 = rs["storage0"]
             self.records = list(rs["records"])
@@ -129,7 +134,7 @@ class RunRecorder:
                           time_unit=sc.time_unit, attributes=self.run_info,
                           hdf5_driver=options.get("hdf5"),
                           extra_static={"free_surface": pb.free_surface.astype(np.int8),
-                                        "prescribed": (pb.fixed & ~pb.mirror).astype(np.int8)},
+                                        "prescribed": ((pb.fixed & ~pb.mirror) | pb.reflect).astype(np.int8)},
                           region_names={int(k): str(v) for k, v in sc.region_names.items()})
             if resume is None:
                 self.writer = RunWriter(pb.comm, outdir, **static)
@@ -162,6 +167,7 @@ class RunRecorder:
     def _state(self, t: float, h: np.ndarray, solver: tuple[dict, dict]) -> tuple[dict, dict]:
         state = {"time": t, "recorder": {
             "balance": dict(self.balance), "scheme_source": self.scheme_source,
+            "boundary_through": self.boundary_through,
             "storage0": self.storage0, "records": list(self.records),
             "last_step": len(self.writer._steps) - 1 if self.writer is not None else -1},
             "solver": solver[0]}
@@ -200,8 +206,10 @@ class RunRecorder:
         # floor: 1e-9 of the particles' total volume, so that a run in which no net water
         # moves (a closed box) compares round-off with the water it can hold, not with 0
         scale = max(abs(dS), abs(b["flux_in"]), abs(b["boundary_in"]), b["seepage_out"],
-                    b["runoff"], b["spring_out"], 1e-9 * self._volume, 1e-300)
+                    b["runoff"], b["spring_out"], self.boundary_through,
+                    1e-9 * self._volume, 1e-300)
         rec = {"time": t, "storage_change": dS, **b, "net_inflow": net,
+               "boundary_through": self.boundary_through,
                "balance_error_rel": abs(dS - net) / scale}
         if self.scheme_source is not None:
             # the spatial scheme's own source (sum over moving particles of V_i div_i minus

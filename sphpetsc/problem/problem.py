@@ -161,10 +161,64 @@ class SeepageProblem:
         self.flux_area = np.ones(p.n_local) if d == 1 else p.volume ** ((d - 1) / d)
         self._H = p.global_vector()
         self._g = p.global_vector()
+        self._setup_reflected()
         self.effects = self._effects()
         self.warnings: list[str] = []
         self._check_boundaries()
         self.discretisation = self._check_discretisation()
+
+    def _setup_reflected(self) -> None:
+        r"""Reflected prescribed heads (collective): a mirror particle on a prescribed-head
+        boundary is the reflection of its linked soil particle k across the boundary, which
+        lies half-way between them, at :math:`x_f = (x_g + x_k)/2`. It takes the
+        antisymmetric value
+
+        .. math:: H_g = 2 H_b(x_f, t) - H_k,
+
+        so that the SPH interpolation of H passes through the prescribed :math:`H_b` at the
+        boundary itself (exact for a linear H) instead of at a particle half a spacing inside;
+        its k_r is that of its own head. The soil particles next to the boundary are free
+        particles with their full volume, so the particle volumes tile the domain."""
+        p, comm = self.p, self.comm
+        self.reflect = np.zeros(p.n_local, bool)
+        for _, cond, idx in self.bc:
+            if isinstance(cond, PrescribedHead):
+                self.reflect[idx] = self.mirror[idx]
+        #: reflected prescribed heads exist somewhere: a global fact (fixed_values scatters)
+        self.has_reflect = bool(comm.allreduce(int(self.reflect.any()), op=MPI.MAX))
+        self.mirror_copy = self.mirror & ~self.reflect  # eq. (74): copy H and k
+        if not self.has_reflect:
+            return
+        # the face point of each reflected particle, from its link's coordinates
+        xl = np.zeros((int(self.mirror.sum()), p.dim))
+        for m in range(p.dim):
+            self._g.getArray()[:] = p.x[:, m]
+            self._mirror_scatter.scatter(self._g, self._mirror_buf)
+            xl[:, m] = self._mirror_buf.getArray(readonly=True)
+        sel = self.reflect[self.mirror]  # reflected among the mirror particles (link order)
+        self._reflect_sel = sel
+        self._reflect_face = 0.5 * (p.x[self.reflect] + xl[sel])
+
+    def reflected_heads(self, t: float, h: np.ndarray) -> np.ndarray:
+        """The heads of the reflected prescribed-head particles for the soil heads in ``h``
+        (collective when the scene has any; see :meth:`_setup_reflected`)."""
+        if not self.has_reflect:
+            return np.zeros(0)
+        self._g.getArray()[:] = h + self.gravity_z
+        self._mirror_scatter.scatter(self._g, self._mirror_buf)
+        Hk = self._mirror_buf.getArray(readonly=True)[self._reflect_sel]
+        g = np.flatnonzero(self.reflect)
+        xf = self._reflect_face
+        gzf = xf[:, -1] if self.scene.gravity else np.zeros(len(g))
+        Hf = np.zeros(len(g))
+        pos = np.full(self.p.n_local, -1)
+        pos[g] = np.arange(len(g))
+        for _, cond, idx in self.bc:
+            if isinstance(cond, PrescribedHead):
+                j = pos[idx[self.reflect[idx]]]
+                if len(j):
+                    Hf[j] = cond.value(t, gzf[j], xf[j]) + gzf[j]
+        return 2.0 * Hf - Hk - self.gravity_z[g]
 
     def _check_boundaries(self) -> None:
         """Collective checks of the boundaries on the distributed particles: each selects
@@ -191,10 +245,13 @@ class SeepageProblem:
                         f"disjoint, or say which wins with precedence=({a!r}, {b!r})")
         if self.has_mirror:  # a global fact: every rank takes the reductions below
             for b in cond:
+                if kinds[b] == "prescribed_head":
+                    continue  # mirror particles with a prescribed head are reflected heads
                 bad = comm.allreduce(int((bits[b] & self.mirror).sum()))
                 if bad:
                     raise InputError(f"boundary {b!r} ({kinds[b]}) includes {bad} mirror "
-                                     f"particle(s): eq. (74) particles carry no condition")
+                                     f"particle(s): eq. (74) particles carry no condition "
+                                     f"(only a prescribed head: a reflected head)")
         if sc.probes:
             from ..io.probes import locate_probes
 
@@ -341,8 +398,9 @@ class SeepageProblem:
         tmp = self._g
         tmp.getArray()[:] = st.kr
         self._mirror_scatter.scatter(tmp, self._mirror_buf)
-        st.H[self.mirror] = Hm
-        st.kr[self.mirror] = self._mirror_buf.getArray(readonly=True)
+        copy = ~self._reflect_sel if self.has_reflect else slice(None)
+        st.H[self.mirror_copy] = Hm[copy]
+        st.kr[self.mirror_copy] = self._mirror_buf.getArray(readonly=True)[copy]
 
     def divergence(self, st: State, out: PETSc.Vec) -> PETSc.Vec:
         """∇·(k∇H) (eq. 57/72) of a state, per owned particle (water per volume per time).
@@ -387,13 +445,15 @@ class SeepageProblem:
         correction of eq. 57 and any pair asymmetry of disordered sets) is not booked here and
         shows up as the balance error.
         """
+        held = (self.fixed & ~self.mirror) | self.reflect  # prescribed heads, reflected too
         if getattr(self, "_has_fixed", None) is None:  # a global fact, decided once
-            self._has_fixed = bool(self.comm.allreduce(int((self.fixed & ~self.mirror).any())))
+            self._has_fixed = bool(self.comm.allreduce(int(held.any())))
+        self.last_exchange_gross = 0.0
         if not self._has_fixed:
             return 0.0
         p = self.p
         if getattr(self, "_W_fixed", None) is None:
-            chi = p.global_vector((self.fixed & ~self.mirror).astype(float))
+            chi = p.global_vector(held.astype(float))
             self._W_fixed = {}
             for c in self.ops.components:
                 Wf = self.ops.W[c].duplicate(copy=True)
@@ -417,13 +477,22 @@ class SeepageProblem:
             Wf.mult(kv, tmp)
             total += 0.5 * fac * (kc * a.getArray(readonly=True) - kc * st.H * b.getArray(
                 readonly=True) + c_.getArray(readonly=True) - st.H * tmp.getArray(readonly=True))
-        return self.comm.allreduce(float((p.volume * total)[free].sum()))
+        c = (p.volume * total)[free]
+        net, gross = self.comm.allreduce(np.array([c.sum(), np.abs(c).sum()]))
+        #: the magnitudes of the same exchange summed (in and out do not cancel)
+        self.last_exchange_gross = float(gross)
+        return float(net)
 
     def fixed_values(self, t: float, h: np.ndarray):
-        """Set prescribed heads (in place)."""
+        """Set prescribed heads (in place); reflected ones from the soil heads in ``h``
+        (collective when the scene has reflected heads)."""
         for _, cond, idx in self.bc:
             if isinstance(cond, PrescribedHead):
-                h[idx] = cond.value(t, self.z[idx], self.p.x[idx])
+                own = idx[~self.reflect[idx]]
+                # H -> h = H - z with gravity, h = H without (gravity_z is then 0)
+                h[own] = cond.value(t, self.gravity_z[own], self.p.x[own])
+        if self.has_reflect:
+            h[self.reflect] = self.reflected_heads(t, h)
 
     def limits(self) -> list:
         """The (index, upper bound function, balance key) of every switching boundary."""

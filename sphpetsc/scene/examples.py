@@ -32,14 +32,24 @@ EXAMPLE1_PARAMETERS = dict(
 
 
 def example1_column(*, q: float, dx: float = 0.02, t_end: float = 5.0, n_out: int = 10,
-                    output_times=None, name: str = "example1") -> Scene:
+                    output_times=None, name: str = "example1",
+                    boundary: str = "particles") -> Scene:
     """The paper's Example 1 (Section 5.1): a 3 m Gardner-soil column over a water table.
 
-    Particles every ``dx`` from z = 0 to z = 3 m, plus three layers of prescribed-head
-    boundary particles below the water table (H = 0, Section 4a); initially h = -z
-    (equilibrium with the water table); from t = 0 a flux ``q`` (m/day, > 0 infiltration,
-    < 0 evaporation) at the top particle, with the ponding switch (h <= 0).
+    ``boundary="particles"`` (the paper's layout): particles every ``dx`` from z = 0 to
+    z = 3 m, plus three layers of prescribed-head boundary particles below the water table
+    (H = 0, Section 4a); the particles at z = 0 and z = 3 m carry a full volume, half of it
+    outside the column. ``boundary="reflected"``: particles at the centres of cells of
+    3 m / round(3 m / dx) that tile the column exactly; the water table acts at z = 0 through
+    three reflected prescribed-head particles below it
+    (:meth:`~sphpetsc.problem.SeepageProblem._setup_reflected`), and the flux enters the top
+    cell, whose upper face is the surface. Initially h = -z (equilibrium with the water
+    table); from t = 0 a flux ``q`` (m/day, > 0 infiltration, < 0 evaporation) at the top
+    particle, with the ponding switch (h <= 0).
     """
+    if boundary not in ("particles", "reflected"):
+        raise InputError(f"example 1 column: boundary = {boundary!r}; valid: 'particles', "
+                         f"'reflected'")
     p = TABLE3
     for what, value, ok, valid in (
             ("dx", dx, 0 < dx <= p["height"] / 10, f"0 < dx <= {p['height'] / 10:g} m"),
@@ -49,14 +59,25 @@ def example1_column(*, q: float, dx: float = 0.02, t_end: float = 5.0, n_out: in
         if not ok:
             raise InputError(f"example 1 column: {what} = {value!r} is invalid; valid: {valid}")
     # ---- Particles ----------------------------------------------------------------------------
-    z = dx * np.arange(-3, int(round(p["height"] / dx)) + 1)
+    mirror = None
+    if boundary == "reflected":
+        n = max(int(round(p["height"] / dx)), 10)
+        dx = p["height"] / n
+        cells = (np.arange(n) + 0.5) * dx
+        z = np.concatenate([-cells[2::-1], cells])  # three reflections below z = 0
+        mirror = np.concatenate([[5, 4, 3], np.full(n, -1)])
+        water_table = z < 0.0
+        top = np.arange(len(z)) == len(z) - 1
+    else:
+        z = dx * np.arange(-3, int(round(p["height"] / dx)) + 1)
+        water_table, top = z <= 0.5 * dx, z >= p["height"] - 0.5 * dx
     # ---- Soil ---------------------------------------------------------------------------------
     soil = from_name("gardner", S_sat=p["S_sat"], S_res=p["S_res"], alpha=p["alpha"])
     material = Material(soil=soil, k_sat=p["k_sat"], porosity=p["porosity"], dim=1,
                         storage=storage_coefficient(p["K_w"], p["K_s"], p["porosity"]),
                         k_unit="m/day", name="Table 3")
-    scene = Scene(points=z[:, None], volumes=dx, h=1.3 * dx, name=name,
-                  boundaries={"water_table": z <= 0.5 * dx, "top": z >= p["height"] - 0.5 * dx},
+    scene = Scene(points=z[:, None], volumes=dx, h=1.3 * dx, name=name, mirror=mirror,
+                  boundaries={"water_table": water_table, "top": top},
                   initial=lambda x: -x[:, -1],
                   output_times=(np.linspace(0.0, t_end, n_out + 1)[1:] if output_times is None
                                 else np.asarray(output_times, float)),

@@ -127,8 +127,13 @@ class DomainScene:
     boundaries : name -> selector (``on("left") & below(0.48)``, a segment name, or a
         predicate of the coordinates). Default: every boundary segment of the domain.
     layers : segment name -> ``"prescribed"`` (three layers of boundary particles outside the
-        segment, joining the boundary ``<segment>_layers``) or ``"mirror"`` (an impervious
-        boundary, eq. 74: each layer particle copies its nearest soil particle).
+        segment, joining the boundary ``<segment>_layers``), ``"mirror"`` (an impervious
+        boundary, eq. 74: each layer particle copies its nearest soil particle) or
+        ``"reflected"``: the mirror images across the segment of the soil particles within
+        their kernel support of it, joining ``<segment>_layers``; a
+        :class:`~sphpetsc.scene.conditions.PrescribedHead` on that boundary then acts at the
+        segment itself (each image holds 2 H_b − H of its soil particle), and the soil
+        particles next to it keep their full volumes, which tile the domain.
     interfaces : cut the pairs crossing the domain's interfaces (eq. 73).
     initial, output_times, probes, gravity, name, precedence : as for
         :class:`~sphpetsc.scene.scene.Scene`.
@@ -160,10 +165,11 @@ class DomainScene:
             self.boundaries = {name: name for name in self.domain.boundary_names}
         self.boundaries = {name: as_selector(s) for name, s in self.boundaries.items()}
         for seg, role in self.layers.items():
-            if role not in ("prescribed", "mirror"):
-                raise InputError(f"layers[{seg!r}] must be 'prescribed' or 'mirror', got {role!r}")
+            if role not in ("prescribed", "mirror", "reflected"):
+                raise InputError(f"layers[{seg!r}] must be 'prescribed', 'mirror' or "
+                                 f"'reflected', got {role!r}")
             self.domain.boundary(seg)  # raises for an unknown segment
-            if role == "prescribed":
+            if role in ("prescribed", "reflected"):
                 self.boundaries[f"{seg}_layers"] = _LayerSelector(seg)
         self.precedence = tuple(self.precedence)
         self.region_names = dict(enumerate(self.domain.region_names))
@@ -179,8 +185,9 @@ class DomainScene:
 
     @property
     def mirror(self):
-        """Mirror particles exist iff some layer is a mirror layer (a global fact)."""
-        return "mirror" in self.layers.values()
+        """Mirror particles exist iff some layer is a mirror or reflected layer (a global
+        fact)."""
+        return "mirror" in self.layers.values() or "reflected" in self.layers.values()
 
     def set_material(self, region: int | str, material: Material):
         """Assign a material to a region of the domain (name or index)."""
@@ -241,7 +248,8 @@ class DomainScene:
         tags = dom.boundary_tags(x, TAG_WIDTH * np.sqrt(vol)) if len(x) else np.zeros(0, np.int64)
         layer_of = np.full(len(x), -1, np.int32)
         mirror = None
-        if self.layers:
+        link = np.full(len(x), -1, np.int64)
+        if any(r in ("prescribed", "mirror") for r in self.layers.values()):
             lx, lvol, lh, lseg, lgid = self._layers(comm, x, vol, n_real, layer_dx)
             lregion = (dom.region_ids(_nearest_on_boundary(dom, lx)) if len(lx)
                        else np.zeros(0, np.int32))
@@ -253,12 +261,27 @@ class DomainScene:
             region = np.concatenate([region, lregion])
             tags = np.concatenate([tags, np.zeros(len(lx), np.int64)])
             layer_of = np.concatenate([layer_of, lseg])
-            if self.mirror:
-                mirror = np.full(len(x), -1, np.int64)
-                is_mirror_seg = np.array([self.layers.get(s) == "mirror"
-                                          for s in dom.boundary_names], bool)
-                is_m = (layer_of >= 0) & is_mirror_seg[np.maximum(layer_of, 0)]
-                mirror[is_m] = -2
+            is_mirror_seg = np.array([self.layers.get(s) == "mirror"
+                                      for s in dom.boundary_names], bool)
+            is_m = (layer_of >= 0) & is_mirror_seg[np.maximum(layer_of, 0)]
+            link = np.concatenate([link, np.full(len(lx), -1, np.int64)])
+            link[is_m] = -2
+        if "reflected" in self.layers.values():
+            from ..sph.generators.parallel import _exscan
+
+            rx, rsrc, rseg = self._reflections(x, h, layer_of < 0)
+            n_before = comm.allreduce(len(x))  # ids follow every particle made so far
+            rgid = n_before + _exscan(comm, len(rx)) + np.arange(len(rx), dtype=np.int64)
+            x = np.concatenate([x, rx])
+            vol = np.concatenate([vol, vol[rsrc]])
+            h = np.concatenate([h, h[rsrc]])
+            link = np.concatenate([link, gid[rsrc]])
+            gid = np.concatenate([gid, rgid])
+            region = np.concatenate([region, region[rsrc]])
+            tags = np.concatenate([tags, np.zeros(len(rx), np.int64)])
+            layer_of = np.concatenate([layer_of, rseg])
+        if self.mirror:
+            mirror = link
         view = ParticleView(x=x, tags=tags, region=region,
                             boundary_names=tuple(dom.boundary_names),
                             region_names=tuple(dom.region_names))
@@ -272,6 +295,26 @@ class DomainScene:
         masks = _apply_precedence(masks, self.conditions, self.precedence)
         return LocalParticles(x=x, volume=vol, h=h, region=region, gid=gid, masks=masks,
                               mirror=mirror, n_global=comm.allreduce(len(x)))
+
+    def _reflections(self, x, h, real):
+        """Images of this rank's real particles across the ``"reflected"`` segments (within
+        their kernel support 2h of it): points, source index into ``x``, segment index."""
+        from ..sph.generators.layers import reflect_across
+
+        dom = self.domain
+        src = np.flatnonzero(real)
+        pts, source, seg = [], [], []
+        for name, role in self.layers.items():
+            if role != "reflected":
+                continue
+            img, k = reflect_across(x[src], 2.0 * h[src], dom.boundary(name).edges(),
+                                    inside=dom.contains)
+            pts.append(img)
+            source.append(src[k])
+            seg.append(np.full(len(k), dom.boundary_names.index(name), np.int32))
+        if not pts:
+            return np.zeros((0, 2)), np.zeros(0, np.int64), np.zeros(0, np.int32)
+        return np.concatenate(pts), np.concatenate(source), np.concatenate(seg)
 
     def _layers(self, comm, x, vol, n_real, dx):
         """The boundary-particle layers: generated on every rank (O(perimeter)), each rank

@@ -33,7 +33,10 @@ class Scene:
     region_names : mapping id -> name.
     boundaries : mapping boundary name -> (N,) bool mask of the particles on it.
     mirror : optional (N,) int array: for a boundary particle of an impervious boundary the
-        index of the soil particle it mirrors (eq. 74), −1 for every other particle.
+        index of the soil particle it mirrors (eq. 74), −1 for every other particle. A mirror
+        particle on a boundary with a :class:`~sphpetsc.scene.conditions.PrescribedHead` is a
+        *reflected head* instead: the mirror image of its soil particle across the boundary,
+        holding 2 H_b − H of it, so that the head acts at the boundary (docs/boundaries.md).
     interfaces : optional callable ``cut(x_i, x_j) -> bool mask`` of pairs crossing an
         impermeable interface (e.g. ``Domain.pair_crosses_interface``).
     gravity : H = h + z if true, H = h otherwise (horizontal plane problems).
@@ -222,6 +225,8 @@ class Scene:
                         f"or say which wins with Scene(precedence=({a!r}, {b!r}))")
         if self.mirror is not None:
             for b in names:
+                if with_cond[b][0] == "prescribed_head":
+                    continue  # mirror particles with a prescribed head: reflected heads
                 bad = np.flatnonzero(masks[b] & (self.mirror >= 0))
                 if bad.size:
                     raise InputError(f"boundary {b!r} ({with_cond[b][0]}) includes mirror "

@@ -87,6 +87,9 @@ class ExplicitSolver:
         with _EV_RATE:
             pb = self.pb
             h = hvec.getArray(readonly=True)
+            if pb.has_reflect:  # reflected heads follow the soil heads of this stage
+                h = h.copy()
+                h[pb.reflect] = pb.reflected_heads(t, h)
             st = pb.state(h)
             div = pb.divergence(st, out)
             d = div.getArray()
@@ -174,11 +177,11 @@ class ExplicitSolver:
                 dt = t - state["t_prev"]
                 if self._step_exchange is None:  # a PETSc TS type: book at the end rate
                     self.rate(t, u, self._tmp)
-                    self._step_exchange = (pb.boundary_inflow_rate(t),
-                                           pb.fixed_exchange_rate(self._last_state))
-                fin, bin_ = self._step_exchange
+                    self.book_step(t)
+                fin, bin_, through = self._step_exchange
                 rec.balance["flux_in"] += fin * dt
                 rec.balance["boundary_in"] += bin_ * dt
+                rec.boundary_through += through * dt
                 self._step_exchange = None
                 pb.fixed_values(t, hh)
                 pb.apply_limits(t, hh, rec.balance)
@@ -267,7 +270,8 @@ class ExplicitSolver:
     def book_step(self, t: float):
         """Boundary exchange rates of the step starting at t (leap-frog: from its rate)."""
         self._step_exchange = (self.pb.boundary_inflow_rate(t),
-                               self.pb.fixed_exchange_rate(self._last_state))
+                               self.pb.fixed_exchange_rate(self._last_state),
+                               self.pb.last_exchange_gross)
 
 
 class _LeapFrog:

@@ -296,14 +296,14 @@ class ImplicitSolver:
             r = self._free_residual(h)
             # prescribed heads, active switching boundaries, mirrors: algebraic rows
             hb = h.copy()
-            pb.fixed_values(self.t_new, hb)
-            fixed = pb.fixed & ~pb.mirror
+            pb.fixed_values(self.t_new, hb)  # reflected heads: 2 H_b - H_k of this iterate
+            fixed = (pb.fixed & ~pb.mirror) | pb.reflect
             r[fixed] = h[fixed] - hb[fixed]
             a = self.active
             r[a] = h[a] - self.active_value[a]
-            if pb.mirror.any():
+            if pb.mirror_copy.any():
                 st = self._last_state  # mirror H already copied by divergence()
-                m = pb.mirror
+                m = pb.mirror_copy
                 r[m] = (h[m] + pb.gravity_z[m]) - st.H[m]
             f.getArray()[:] = r
 
@@ -394,9 +394,11 @@ class ImplicitSolver:
         rows = np.flatnonzero((pb.fixed & ~pb.mirror) | self.active | pb.mirror)
         P.zeroRows((p.rows[rows]).astype(PETSc.IntType), diag=1.0)
         if pb.has_mirror:  # global: P.assemble() is collective, even with no local mirror
-            # d(H_v - H_k)/dh_k = -1 (H_k = h_k + z_k); the link is in the pattern
-            for v, k in zip(p.rows[pb.mirror], pb.mirror_link_rows):
-                P.setValue(int(v), int(k), -1.0, addv=PETSc.InsertMode.INSERT_VALUES)
+            # d(H_v - H_k)/dh_k = -1 (H_k = h_k + z_k); a reflected head's row
+            # h_v - (2 H_b - H_k - z_v) has +1; the link is in the pattern
+            sign = np.where(pb.reflect[pb.mirror], 1.0, -1.0)
+            for v, k, sg in zip(p.rows[pb.mirror], pb.mirror_link_rows, sign):
+                P.setValue(int(v), int(k), float(sg), addv=PETSc.InsertMode.INSERT_VALUES)
             P.assemble()
         if J != P:
             J.assemble()
@@ -525,7 +527,7 @@ class ImplicitSolver:
         moving = ~pb.fixed
         scheme = comm.allreduce(float((V[moving] * self._last_div[moving]).sum())) - exchange
         return {"exchange": exchange, "flux": pb.boundary_inflow_rate(self.t_new),
-                "scheme": scheme}
+                "scheme": scheme, "through": pb.last_exchange_gross}
 
     # ---- one step with the active set ---------------------------------------------------------
     def _solve_step(self, h0: np.ndarray) -> tuple[bool, int, int, str]:
@@ -605,7 +607,7 @@ class ImplicitSolver:
                                             run_info=info)
         n = self.p.n_local
         self._old_rate = np.zeros(n)
-        old = {"exchange": 0.0, "flux": 0.0, "scheme": 0.0}
+        old = {"exchange": 0.0, "flux": 0.0, "scheme": 0.0, "through": 0.0}
         if point is None:
             h = pb.initial_head()
             h[pb.mirror] = 0.0
@@ -627,7 +629,7 @@ class ImplicitSolver:
         else:
             h = np.array(point.arrays["h"], dtype=float)
             c = dict(point.state["solver"])
-            old = dict(c["old"])
+            old = {"through": 0.0, **dict(c["old"])}
             self.active[:] = point.arrays["active"].astype(bool)
             self.active_value[:] = point.arrays["active_value"]
             if "old_rate" in point.arrays:
@@ -763,6 +765,7 @@ class ImplicitSolver:
         for key, name in (("boundary_in", "exchange"), ("flux_in", "flux")):
             rec.balance[key] += (th * new[name] + (1 - th) * old[name]) * dt
         rec.scheme_source += (th * new["scheme"] + (1 - th) * old["scheme"]) * dt
+        rec.boundary_through += (th * new["through"] + (1 - th) * old["through"]) * dt
         for idx, _upper, key in pb.limits():
             act = idx[self.active[idx]]
             # a held particle stores what its free equation allows; the rest leaves

@@ -109,3 +109,45 @@ def layer_points(domain: Domain, name: str, dx: float, n_layers: int = 3):
     pts = [_layer(domain, seg, dx, k) for k in range(1, n_layers + 1)]
     p = np.concatenate(pts) if pts else np.zeros((0, 2))
     return p, np.full(len(p), dx * dx)
+
+
+# ============================================================================================
+# reflections (prescribed heads at the boundary itself)
+# ============================================================================================
+def reflect_across(points: np.ndarray, reach: np.ndarray, edges: tuple[np.ndarray, np.ndarray],
+                   inside=None) -> tuple[np.ndarray, np.ndarray]:
+    """Mirror images of the points within ``reach`` of the straight edges ``a[e] -> b[e]``
+    (domain on the left), across each edge whose foot point lies on it.
+
+    A point at depth d inside an edge gets an image at distance d outside it; the edge lies
+    half-way between the two. Images that ``inside(points)`` says lie in the domain (at a
+    concave corner) are dropped.
+
+    Returns
+    -------
+    images : (M, 2) array
+    source : (M,) int array, the index of the point each image reflects
+    """
+    points = np.asarray(points, float)
+    out, src = [], []
+    for pa, pb in zip(*edges):
+        t = pb - pa
+        length = float(np.hypot(*t))
+        if length == 0.0:
+            continue
+        t = t / length
+        n = np.array([t[1], -t[0]])  # outward: the domain is on the left
+        rel = points - pa
+        s = rel @ t
+        depth = -(rel @ n)
+        ok = (s > 0.0) & (s < length) & (depth > 0.0) & (depth < reach)
+        idx = np.flatnonzero(ok)
+        out.append(points[idx] + 2.0 * depth[idx, None] * n)
+        src.append(idx)
+    if not out:
+        return np.zeros((0, points.shape[1])), np.zeros(0, np.int64)
+    images, source = np.concatenate(out), np.concatenate(src).astype(np.int64)
+    if inside is not None and len(images):
+        keep = ~np.asarray(inside(images), bool)
+        images, source = images[keep], source[keep]
+    return images, source

@@ -1,0 +1,134 @@
+"""Boundaries where the geometry is: reflected prescribed heads (issue 11).
+
+A prescribed head acts at the boundary itself through the mirror images of the soil
+particles next to it, each holding 2 H_b - H of its soil particle: exact for a linear head,
+second order for a smooth one, with the soil particles' volumes tiling the domain.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from mpiutil import mpirun
+from sphpetsc.scene import DomainScene, Lattice, PrescribedHead, Scene, Voronoi
+from sphpetsc.scene.geometry import Domain, Interval
+from sphpetsc.scene.materials import Material
+from sphpetsc.time import ExplicitSolver, ImplicitSolver
+
+SAT = Material(soil=None, k_sat=1.0, porosity=0.3, storage=1e-2, dim=1)
+
+
+def reflected_column(n=20, L=1.0, H_top=1.0, t_end=0.2):
+    """Cells of L/n tiling [0, L], three reflections below z = 0 (H = 0) and above z = L
+    (H = H_top); initially H = 0: it fills to the linear H = H_top z / L."""
+    dx = L / n
+    z = (np.arange(n) + 0.5) * dx
+    g = (np.arange(3) + 0.5) * dx
+    zz = np.concatenate([z, -g, L + g])
+    mirror = np.concatenate([np.full(n, -1), np.arange(3), n - 1 - np.arange(3)])
+    bottom, top = np.zeros(len(zz), bool), np.zeros(len(zz), bool)
+    bottom[n:n + 3], top[n + 3:] = True, True
+    sc = Scene(points=zz[:, None], volumes=dx, h=1.3 * dx, mirror=mirror,
+               boundaries={"bottom": bottom, "top": top}, initial=lambda x: -x[:, 0],
+               output_times=[t_end], domain=Interval(0.0, L))
+    sc.set_material(0, SAT)
+    sc.add_condition("bottom", PrescribedHead(H=0.0))
+    sc.add_condition("top", PrescribedHead(H=H_top))
+    return sc, z
+
+
+def test_reflect_across_straight_edges():
+    """Images across the edges whose foot point lies on them, within reach; images inside the
+    domain (a concave corner) are dropped."""
+    from sphpetsc.sph.generators.layers import reflect_across
+
+    pts = np.array([[0.1, 0.5], [0.3, 0.5], [0.05, 1.2], [0.05, 0.05]])
+    edges = (np.array([[0.0, 1.0]]), np.array([[0.0, 0.0]]))  # x = 0 downwards: inside x > 0
+    img, src = reflect_across(pts, np.full(4, 0.26), edges)
+    np.testing.assert_array_equal(src, [0, 3])  # 0.3 beyond reach, y = 1.2 beyond the edge
+    np.testing.assert_allclose(img, [[-0.1, 0.5], [-0.05, 0.05]])
+    img, src = reflect_across(pts, np.full(4, 0.26), edges, inside=lambda q: q[:, 0] > -0.07)
+    np.testing.assert_array_equal(src, [0])
+
+
+@pytest.mark.parametrize("integrator", ["implicit", "explicit"])
+def test_reflected_heads_reproduce_a_linear_head_exactly(integrator):
+    """Steady flow between two reflected prescribed heads: H = z / L at every particle to
+    round-off (with the heads on the boundary particles themselves the profile would be
+    that of a column dx longer), and each image holds 2 H_b - H of its soil particle."""
+    sc, z = reflected_column(t_end=5.0 if integrator == "implicit" else 0.05)
+    sim = (ImplicitSolver(sc, method="newton") if integrator == "implicit"
+           else ExplicitSolver(sc))
+    s = sim.run(None)
+    n = len(z)
+    H = sim.h_final + sim.p.x[:, 0]
+    if integrator == "implicit":
+        np.testing.assert_allclose(H[:n], z, rtol=0, atol=1e-12)
+    else:  # still approaching the steady state at t = 0.05 (time constant 1e-3)
+        np.testing.assert_allclose(H[:n], z, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(H[n:n + 3], -H[:3], rtol=0, atol=1e-9)  # 2 * 0 - H_k
+    np.testing.assert_allclose(H[n + 3:], 2.0 - H[n - 1:n - 4:-1], rtol=0, atol=1e-9)
+    assert s["water_balance_error"] < 1e-6
+    assert sim.pb.reflect.sum() == 6 and not sim.pb.counted[n:].any()
+
+
+def test_reflected_heads_accept_only_a_prescribed_head():
+    from sphpetsc.errors import InputError
+    from sphpetsc.scene import SeepageFace
+
+    sc, _ = reflected_column()
+    sc.conditions = [c for c in sc.conditions if c[0] != "top"]
+    sc.add_condition("top", SeepageFace())
+    with pytest.raises(InputError, match="mirror"):
+        ImplicitSolver(sc, method="newton")
+
+
+def reflected_box(kind="lattice"):
+    """A 2 m x 1 m saturated box, H = 1 on the left face and H = 0 on the right one, both
+    reflected; impervious top and bottom. Steady state: H = 1 - x / 2."""
+    dom = Domain.rectangle(0.0, 0.0, 2.0, 1.0)
+    parts = Lattice(spacing=0.1) if kind == "lattice" else Voronoi(n=400, seed=3)
+    sc = DomainScene(domain=dom, particles=parts, boundaries={},
+                     layers={"left": "reflected", "right": "reflected"},
+                     initial=lambda x: 0.5 - x[:, 1], output_times=[0.5])
+    sc.set_material("domain", Material(soil=None, k_sat=1.0, porosity=0.3, storage=1e-2,
+                                       dim=2))
+    sc.add_condition("left_layers", PrescribedHead(H=1.0))
+    sc.add_condition("right_layers", PrescribedHead(H=0.0))
+    return sc
+
+
+def test_reflected_faces_of_a_domain_scene():
+    """DomainScene layers "reflected": images across the left and right faces of the soil
+    particles within 2h; on a lattice the steady head is the exact linear one."""
+    sim = ImplicitSolver(reflected_box(), method="newton")
+    s = sim.run(None)
+    pb = sim.pb
+    soil = ~pb.mirror
+    x = sim.p.x
+    H = sim.h_final + x[:, 1]
+    np.testing.assert_allclose(H[soil], 1.0 - x[soil, 0] / 2.0, rtol=0, atol=1e-10)
+    xg = x[pb.reflect]
+    assert np.all((xg[:, 0] < 0) | (xg[:, 0] > 2.0))
+    assert pb.reflect.sum() == 2 * 3 * 10  # 3 columns of 10 images on each face (2h = 0.26)
+    # volumes of the soil particles tile the box
+    assert abs(sim.p.volume[soil].sum() - 2.0) < 1e-12
+    assert s["water_balance_error"] < 1e-6
+
+
+@pytest.mark.mpi
+def test_reflected_heads_same_on_1_2_3_ranks(tmp_path):
+    """Same heads on 1, 2 and 3 ranks; on 3 ranks of this box one rank owns no reflected
+    particle (the scatter of the images' soil heads is collective)."""
+    res = []
+    for n in (1, 2, 3):
+        out = tmp_path / f"r{n}.json"
+        mpirun(n, [str(__import__("pathlib").Path(__file__).parent / "mpi_scripts"
+                       / "reflected.py"), str(out)], timeout=240)
+        res.append(json.loads(out.read_text()))
+    assert 0 in res[2]["owners"]
+    for r in res[1:]:
+        np.testing.assert_allclose(r["h"], res[0]["h"], rtol=0, atol=1e-10)
