@@ -103,6 +103,16 @@ def orders(rows, key="err"):
     return out
 
 
+def measured(run, sizes):
+    """(layout, [run(layout, size) for each size]) for both layouts, printed as they come."""
+    for layout in ("particles", "reflected"):
+        rows = []
+        for size in sizes:
+            rows.append(run(layout, size))
+            print(layout, rows[-1], flush=True)
+        yield layout, rows
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true")
@@ -118,12 +128,7 @@ def main():
           "z = 0 through reflected heads, the flux entering the top cell.", "",
           "| layout | dx [m] | particles | max abs error [m] | order | steps | balance | "
           "wall [s] |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
-    for layout in ("particles", "reflected"):
-        rows = []
-        for dx in dxs:
-            r = column(layout, dx)
-            rows.append(r)
-            print(layout, r, flush=True)
+    for layout, rows in measured(column, dxs):
         for r, o in zip(rows, orders(rows)):
             L.append(f"| {layout} | {r['dx']:g} | {r['n']} | {r['err']:.3e} | {o} | "
                      f"{r['steps']} | {r['balance']:.1e} | {r['wall']:.1f} |")
@@ -137,12 +142,7 @@ def main():
           "| layout | dx | particles | max abs error | order | rms error | order | max, top/bottom "
           "rows | max, elsewhere | wall [s] |",
           "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    for layout in ("particles", "reflected"):
-        rows = []
-        for n in ns:
-            r = transient2d(layout, n)
-            rows.append(r)
-            print(layout, r, flush=True)
+    for layout, rows in measured(transient2d, ns):
         for r, o, o2 in zip(rows, orders(rows), orders(rows, "rms")):
             L.append(f"| {layout} | 1/{round(1 / r['dx'])} | {r['n']} | {r['err']:.3e} | {o} | "
                      f"{r['rms']:.3e} | {o2} | {r['err_rows']:.3e} | {r['err_mid']:.3e} | "
