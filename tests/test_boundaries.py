@@ -132,3 +132,59 @@ def test_reflected_heads_same_on_1_2_3_ranks(tmp_path):
     assert 0 in res[2]["owners"]
     for r in res[1:]:
         np.testing.assert_allclose(r["h"], res[0]["h"], rtol=0, atol=1e-10)
+
+
+def _sin_box(n, theta=0.5):
+    """h = sin(pi x) exp(-pi^2 t) on the unit square: h = 0 reflected on x = 0 and x = 1,
+    impervious top and bottom by reflected copies, corner images; no gravity, k = S = 1."""
+    dx = 1.0 / n
+    sc = DomainScene(domain=Domain.rectangle(0.0, 0.0, 1.0, 1.0), particles=Lattice(spacing=dx),
+                     boundaries={}, gravity=False,
+                     layers={s: "reflected" for s in ("left", "right", "top", "bottom")},
+                     initial=lambda x: np.sin(np.pi * x[:, 0]), output_times=[0.05])
+    sc.set_material("domain", Material(soil=None, k_sat=1.0, porosity=0.3, storage=1.0, dim=2))
+    for side in ("left", "right"):
+        sc.add_condition(f"{side}_layers", PrescribedHead(pressure_head=0.0))
+    sim = ImplicitSolver(sc, method="newton", theta=theta, dt0=dx / 20, dt_max=dx / 20)
+    sim.grow = 1.0
+    return sim
+
+
+def test_corner_images_complete_the_support():
+    """At each corner of the box the images of the prescribed-head face are reflected again
+    across the impervious face: 2 x 3 x 3 images per corner for h = 1.3 dx (three rows), and
+    every soil particle then has the support of an interior particle."""
+    sim = _sin_box(10)
+    pb, x = sim.pb, sim.p.x
+    corner = pb.mirror & (np.minimum(x[:, 0], 1 - x[:, 0]) < 0) & (
+        np.minimum(x[:, 1], 1 - x[:, 1]) < 0)
+    assert corner.sum() == 4 * 9
+    assert np.all(pb.reflect[corner])  # they take the prescribed head's (odd) rule
+    u, c = np.unique(np.round(x, 9), axis=0, return_counts=True)
+    assert c.max() == 1  # no image twice
+    counts = np.diff(pb.ops.W[pb.ops.components[0]].getValuesCSR()[0])[~pb.mirror]
+    assert counts.min() == counts.max()
+
+
+def test_reflected_box_converges_at_second_order():
+    """Exact 2D transient with Dirichlet walls (issue 11, deliverable 2): with images on
+    every face and at the corners the max error over the soil particles converges at
+    order >= 1.8 (Crank-Nicolson, dt = dx / 20)."""
+    err = []
+    for n in (10, 20, 40):
+        sim = _sin_box(n)
+        s = sim.run(None)
+        soil = ~sim.pb.mirror
+        exact = np.sin(np.pi * sim.p.x[:, 0]) * np.exp(-np.pi ** 2 * 0.05)
+        err.append(np.abs(sim.h_final - exact)[soil].max())
+        assert s["water_balance_error"] < 1e-9
+    orders = np.log2(np.array(err[:-1]) / np.array(err[1:]))
+    assert orders.min() >= 1.8, (err, orders)
+
+
+def test_newton_is_exact_on_a_linear_problem_with_mirror_copies():
+    """The state a step starts from satisfies the mirror rows (H_m = H_k), so Newton solves
+    a linear problem in one iteration (it used to stall: the copies started at h = 0)."""
+    sim = _sin_box(10)
+    s = sim.run(None)
+    assert s["nonlinear_iterations"] <= s["steps"] + 1, s

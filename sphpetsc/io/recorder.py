@@ -109,9 +109,14 @@ class RunRecorder:
         #: magnitudes of the pair fluxes): the scale of the balance when in- and outflow
         #: through prescribed heads cancel (steady flow between two reservoirs)
         self.boundary_through = 0.0
+        #: water moved inside the domain between records, summed per particle
+        #: (sum over records of sum_i V_i |theta_i - theta_i,prev|): the scale of the balance
+        #: of a closed domain, in which water redistributes but the net exchange is zero
+        self.redistributed = 0.0
         #: booked by the implicit solver (None: not measured)
         self.scheme_source = None
         self.storage0 = pb.storage(h0)
+        self._water_prev = self._water(h0)
         self.records: list[dict] = []
         self.writer = self.probes = self.directory = None
         self.outdir = Path(outdir) if outdir is not None else None
@@ -120,6 +125,7 @@ class RunRecorder:
             rs = resume.state["recorder"]
             self.balance = dict(rs["balance"])
             self.boundary_through = float(rs.get("boundary_through", 0.0))
+            self.redistributed = float(rs.get("redistributed", 0.0))
             self.scheme_source = rs["scheme_source"]
             self.storage0 = rs["storage0"]
             self.records = list(rs["records"])
@@ -168,6 +174,7 @@ class RunRecorder:
         state = {"time": t, "recorder": {
             "balance": dict(self.balance), "scheme_source": self.scheme_source,
             "boundary_through": self.boundary_through,
+            "redistributed": self.redistributed,
             "storage0": self.storage0, "records": list(self.records),
             "last_step": len(self.writer._steps) - 1 if self.writer is not None else -1},
             "solver": solver[0]}
@@ -192,24 +199,34 @@ class RunRecorder:
                 if self.probes is not None:
                     self.probes.write(t, h.copy())
 
+    def _water(self, h: np.ndarray) -> np.ndarray:
+        """V_i theta_i of the counted particles (owned)."""
+        pb = self.pb
+        return (pb.p.volume * pb.state(h.copy()).water)[pb.counted]
+
     def _balance_record(self, t: float, h: np.ndarray):
         """Append the water-balance record at t; returns the state (collective)."""
         pb = self.pb
         st = pb.state(h.copy())
         pb._mirror(st, pb._H)
         storage = pb.storage(h)
+        w = self._water(h)
+        self.redistributed += pb.comm.allreduce(float(np.abs(w - self._water_prev).sum()))
+        self._water_prev = w
         b = dict(self.balance)
         net = b["boundary_in"] + b["flux_in"] - b["runoff"] - b["seepage_out"] - b["spring_out"]
         dS = storage - self.storage0
         if getattr(self, "_volume", None) is None:  # collective, once
             self._volume = pb.comm.allreduce(float(pb.p.volume.sum()))
-        # floor: 1e-9 of the particles' total volume, so that a run in which no net water
-        # moves (a closed box) compares round-off with the water it can hold, not with 0
+        # floor: 1e-9 of the particles' total volume, so that a run in which no water
+        # moves at all compares round-off with the water it can hold, not with 0; a closed
+        # domain in which water moves compares with the water it moved (redistributed)
         scale = max(abs(dS), abs(b["flux_in"]), abs(b["boundary_in"]), b["seepage_out"],
-                    b["runoff"], b["spring_out"], self.boundary_through,
+                    b["runoff"], b["spring_out"], self.boundary_through, self.redistributed,
                     1e-9 * self._volume, 1e-300)
         rec = {"time": t, "storage_change": dS, **b, "net_inflow": net,
                "boundary_through": self.boundary_through,
+               "redistributed": self.redistributed,
                "balance_error_rel": abs(dS - net) / scale}
         if self.scheme_source is not None:
             # the spatial scheme's own source (sum over moving particles of V_i div_i minus

@@ -494,6 +494,19 @@ class SeepageProblem:
         if self.has_reflect:
             h[self.reflect] = self.reflected_heads(t, h)
 
+    def sync_mirrors(self, h: np.ndarray):
+        """Give the eq. (74) mirror particles (``mirror_copy``) the total head of their soil
+        particle, in place: H_m = H_k (collective when the scene has mirror particles). The
+        state an implicit step starts from must satisfy the mirror rows: Newton's first
+        iteration is exact only from such a state."""
+        if self._mirror_scatter is None:
+            return
+        self._g.getArray()[:] = h + self.gravity_z
+        self._mirror_scatter.scatter(self._g, self._mirror_buf)
+        Hm = self._mirror_buf.getArray(readonly=True)
+        copy = ~self._reflect_sel if self.has_reflect else slice(None)
+        h[self.mirror_copy] = Hm[copy] - self.gravity_z[self.mirror_copy]
+
     def limits(self) -> list:
         """The (index, upper bound function, balance key) of every switching boundary."""
         out = []

@@ -298,23 +298,52 @@ class DomainScene:
 
     def _reflections(self, x, h, real):
         """Images of this rank's real particles across the ``"reflected"`` segments (within
-        their kernel support 2h of it): points, source index into ``x``, segment index."""
+        their kernel support 2h of it): points, source index into ``x``, segment index.
+
+        At a convex right-angle corner between two reflected segments the images of one
+        across the first are reflected again across the second (a point reflection through
+        the corner), so that the particles near the corner keep a full support. They join the
+        layer of the segment whose condition is a prescribed head (its value is then
+        2 H_b - H of the soil particle, the continuation that is odd across that segment and
+        even across the other); at a corner of two prescribed heads there are none (the
+        continuation is not a reflection of one particle), and between two other segments
+        they join the first one's layer (copies)."""
         from ..sph.generators.layers import reflect_across
 
         dom = self.domain
         src = np.flatnonzero(real)
         pts, source, seg = [], [], []
-        for name, role in self.layers.items():
-            if role != "reflected":
-                continue
+        refl = [name for name, role in self.layers.items() if role == "reflected"]
+        head = {name: any(b == f"{name}_layers" and c.kind == "prescribed_head"
+                          for b, c in self.conditions) for name in refl}
+        for name in refl:
             img, k = reflect_across(x[src], 2.0 * h[src], dom.boundary(name).edges(),
                                     inside=dom.contains)
             pts.append(img)
             source.append(src[k])
             seg.append(np.full(len(k), dom.boundary_names.index(name), np.int32))
+        for ia, a in enumerate(refl):
+            for b in refl:
+                if b == a or (head[a] and head[b]) or (not head[a] and (head[b] or
+                                                                          refl.index(b) < ia)):
+                    continue  # each corner once, from the prescribed-head segment
+                img, k = pts[ia], source[ia]
+                for c, tb in _right_corners(dom.boundary(a).edges(), dom.boundary(b).edges()):
+                    nb = np.array([tb[1], -tb[0]])  # B's outward normal
+                    rel = img - c
+                    depth = -(rel @ nb)
+                    beyond = (rel @ tb) * np.sign((c - _far_end(dom.boundary(b), c)) @ tb) > 0
+                    ok = (depth > 0.0) & (depth < 2.0 * h[k]) & beyond
+                    if ok.any():
+                        pts.append(2.0 * c - x[k[ok]])
+                        source.append(k[ok])
+                        seg.append(np.full(int(ok.sum()), dom.boundary_names.index(a),
+                                           np.int32))
         if not pts:
             return np.zeros((0, 2)), np.zeros(0, np.int64), np.zeros(0, np.int32)
-        return np.concatenate(pts), np.concatenate(source), np.concatenate(seg)
+        pts, source, seg = np.concatenate(pts), np.concatenate(source), np.concatenate(seg)
+        keep = ~np.asarray(dom.contains(pts), bool) if len(pts) else np.zeros(0, bool)
+        return pts[keep], source[keep], seg[keep]
 
     def _layers(self, comm, x, vol, n_real, dx):
         """The boundary-particle layers: generated on every rank (O(perimeter)), each rank
@@ -407,3 +436,28 @@ def _multires_local(comm, dom: Domain, spec: MultiRes):
                                       density=lambda p: area(p) ** -2.0, h_rule=spec.h_rule,
                                       h_factor=spec.h_factor)
     return x, vol, h, gid
+
+
+def _right_corners(edges_a, edges_b):
+    """(corner point, unit direction of the B edge) for every vertex shared by an edge of A
+    and an edge of B at which the two are perpendicular."""
+    out = []
+    for pa, pb in zip(*edges_a):
+        for qa, qb in zip(*edges_b):
+            ta, tb = pb - pa, qb - qa
+            la, lb = float(np.hypot(*ta)), float(np.hypot(*tb))
+            if la == 0.0 or lb == 0.0 or abs(ta @ tb) > 1e-9 * la * lb:
+                continue
+            for c in (pa, pb):
+                for d in (qa, qb):
+                    if np.hypot(*(c - d)) <= 1e-12 * max(la, lb):
+                        out.append((np.asarray(c, float), tb / lb))
+    return out
+
+
+def _far_end(segment, corner):
+    """The end of the segment's edges farthest from ``corner`` (which side of the corner the
+    segment lies on)."""
+    a, b = segment.edges()
+    ends = np.concatenate([a, b])
+    return ends[int(np.argmax(np.hypot(*(ends - corner).T)))]

@@ -135,6 +135,7 @@ class ExplicitSolver:
             h[:] = pb.initial_head()
             h[pb.mirror] = 0.0
             pb.fixed_values(0.0, h)
+            pb.sync_mirrors(h)
             pb.apply_limits(0.0, h, {k: 0.0 for k in RunRecorder.KEYS})  # the initial state
             t0, steps0, wall_before = 0.0, 0, 0.0
         else:

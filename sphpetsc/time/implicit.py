@@ -612,6 +612,7 @@ class ImplicitSolver:
             h = pb.initial_head()
             h[pb.mirror] = 0.0
             pb.fixed_values(0.0, h)
+            pb.sync_mirrors(h)
             pb.apply_limits(0.0, h, {k: 0.0 for k in RunRecorder.KEYS})  # the initial state
             if self.theta < 1.0:
                 # rates at the start of the first step (theta method): div + src per
