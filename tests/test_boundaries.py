@@ -188,3 +188,49 @@ def test_newton_is_exact_on_a_linear_problem_with_mirror_copies():
     sim = _sin_box(10)
     s = sim.run(None)
     assert s["nonlinear_iterations"] <= s["steps"] + 1, s
+
+
+@pytest.mark.parametrize("boundary,order", [("reflected", 1.8)])
+def test_example1_column_converges_at_second_order(boundary, order):
+    """Example 1 (q = 0.1 m/day over a water table, 3 m Gardner column) against Srivastava &
+    Yeh at t = 0.5 day, rigid soil as in the exact solution: with the water table reflected at
+    z = 0 and the flux through reflected copies above z = 3 m, Crank-Nicolson with dt = dx/4,
+    max |h - h_exact| converges at order >= 1.8 (issue 11, deliverable 2); the water balance
+    closes to the solver tolerance."""
+    from sphpetsc.analysis.analytic import example1_pressure_head
+    from sphpetsc.scene.examples import example1_column
+
+    err = []
+    for dx in (0.1, 0.05, 0.025):
+        sc = example1_column(q=0.1, dx=dx, output_times=[0.5], boundary=boundary,
+                             specific_storage=0.0)
+        sim = ImplicitSolver(sc, method="newton", theta=0.5, dt0=dx / 4, dt_max=dx / 4)
+        sim.grow = 1.0
+        s = sim.run(None)
+        z = sim.p.x[:, 0]
+        soil = ~sim.pb.mirror
+        assert z[soil].min() > 0 and z[soil].max() < 3.0  # cells tile [0, 3]
+        assert abs(sim.p.volume[soil].sum() - 3.0) < 1e-12
+        exact = example1_pressure_head(z[soil], 0.5, case="infiltration")
+        err.append(np.abs(sim.h_final[soil] - exact).max())
+        assert s["water_balance_error"] < 1e-9
+    orders = np.log2(np.array(err[:-1]) / np.array(err[1:]))
+    assert orders.min() >= order, (err, orders)
+
+
+def test_flux_through_reflected_copies_is_the_prescribed_total():
+    """The source a flux on reflected copies spreads over the soil particles sums to q A
+    exactly (A = 1 in 1D), lies within the images' support, and is non-negative."""
+    from sphpetsc.scene.examples import example1_column
+
+    sc = example1_column(q=0.1, dx=0.05, output_times=[0.1], boundary="reflected")
+    sim = ImplicitSolver(sc, method="newton")
+    pb = sim.pb
+    s = pb.flux_src["top"]
+    z = sim.p.x[:, 0]
+    np.testing.assert_allclose((sim.p.volume * s).sum(), 1.0, rtol=1e-14)
+    assert np.all(s >= 0) and np.all(s[z < 3.0 - 2 * 1.3 * 0.05] == 0)
+    area, discrete = pb.flux_measure["top"]
+    assert abs(discrete - area) < 1e-3  # the operator's own face measure is close to A
+    np.testing.assert_allclose(pb.boundary_inflow_rate(0.0), 0.1, rtol=1e-14)
+    assert sorted(z[pb.face_cells["top"]]) == [3.0 - 0.025]

@@ -187,17 +187,131 @@ class SeepageProblem:
         #: reflected prescribed heads exist somewhere: a global fact (fixed_values scatters)
         self.has_reflect = bool(comm.allreduce(int(self.reflect.any()), op=MPI.MAX))
         self.mirror_copy = self.mirror & ~self.reflect  # eq. (74): copy H and k
+        self._setup_flux_images()
         if not self.has_reflect:
             return
-        # the face point of each reflected particle, from its link's coordinates
+        xl = self._link_coordinates()
+        sel = self.reflect[self.mirror]  # reflected among the mirror particles (link order)
+        self._reflect_sel = sel
+        self._reflect_face = self._face_points(xl[sel], self.reflect)
+
+    def _link_coordinates(self) -> np.ndarray:
+        """Coordinates of the soil particle each mirror particle links to (mirror order;
+        collective)."""
+        p = self.p
         xl = np.zeros((int(self.mirror.sum()), p.dim))
         for m in range(p.dim):
             self._g.getArray()[:] = p.x[:, m]
             self._mirror_scatter.scatter(self._g, self._mirror_buf)
             xl[:, m] = self._mirror_buf.getArray(readonly=True)
-        sel = self.reflect[self.mirror]  # reflected among the mirror particles (link order)
-        self._reflect_sel = sel
-        self._reflect_face = 0.5 * (p.x[self.reflect] + xl[sel])
+        return xl
+
+    def _image_segments(self, which: np.ndarray) -> list:
+        """(segment, image indices) of the images in ``which`` whose boundary is a
+        DomainScene layer ``<segment>_layers`` (their face is then that segment's line)."""
+        dom = getattr(self.scene, "domain", None)
+        out = []
+        if dom is None or not hasattr(dom, "boundary_names"):
+            return out
+        for bname, _cond, idx in self.bc:
+            seg = bname[:-len("_layers")] if bname.endswith("_layers") else None
+            if seg in dom.boundary_names:
+                out.append((dom.boundary(seg), idx[which[idx]]))
+        return out
+
+    def _face_points(self, xl: np.ndarray, which: np.ndarray) -> np.ndarray:
+        r"""The boundary point an image of ``which`` reflects about: half-way to its soil
+        particle, :math:`x_f = (x_g + x_k)/2`; for the images of a DomainScene segment the
+        foot of the soil particle on the segment's line (the same point for an image across
+        the segment; for a corner image, the point of the face whose condition it carries)."""
+        p = self.p
+        g = np.flatnonzero(which)
+        xf = 0.5 * (p.x[g] + xl)
+        pos = np.full(p.n_local, -1)
+        pos[g] = np.arange(len(g))
+        for seg, idx in self._image_segments(which):
+            if not len(idx):
+                continue
+            j = pos[idx]
+            foot, _depth = _foot_on_lines(xf[j], xl[j], *seg.edges())
+            xf[j] = foot
+        return xf
+
+    def _setup_flux_images(self) -> None:
+        r"""A :class:`Flux` on reflected copies (collective): the images copy H and k of their
+        soil particles (an even continuation: no water crosses the face through the pairs),
+        and the flux enters as a source spread over the soil particles next to the face by
+        the operator itself. With ψ the signed distance to the face (outward), the even
+        copies give ψ_g = −d_g where the linear continuation has +d_g; the difference of the
+        two SPH Laplacians,
+
+        .. math:: 
+ho_i = 2 \sum_{g} W_{ig}\, d_g \;\;(\ge 0), \qquad
+                  s_i = q\, A\, 
+ho_i ig/ 	extstyle\sum_j V_j 
+ho_j ,
+
+        is the source that makes the even continuation act as a flux q through the face
+        (exact for a linear head; the total is q A exactly, with A the face's measure: 1 per
+        unit area in 1D, the segment's length for a DomainScene layer, else the discrete
+        Σ V ρ). ``self.flux_src[name]`` holds s/q per soil particle; ``self.face_cells[name]``
+        the soil particles whose images lie in the first row (they carry the ponding and
+        drying limits)."""
+        p, comm = self.p, self.comm
+        self.flux_src, self.face_cells, self.flux_measure = {}, {}, {}
+        on_images = [(b, c, idx) for b, c, idx in self.bc if isinstance(c, Flux)]
+        flags = [comm.allreduce(int(self.mirror[idx].any()), op=MPI.MAX)
+                 for _, _, idx in on_images]  # one reduction per Flux: the same on every rank
+        todo = [bc for bc, f in zip(on_images, flags) if f]
+        if not todo:
+            return
+        xl = self._link_coordinates()
+        pos = np.full(p.n_local, -1)
+        pos[self.mirror] = np.arange(int(self.mirror.sum()))
+        W = self.ops.W[self.ops.components[0]] if self.ops.laplacian_only else None
+        for bname, cond, idx in todo:
+            img = idx[self.mirror[idx]]
+            if len(idx) != len(img):
+                raise InputError(f"flux on {bname!r}: mix of image and soil particles; a flux on "
+                                 f"reflected copies selects only the images")
+            which = np.zeros(p.n_local, bool)
+            which[img] = True
+            foot = 0.5 * (p.x[img] + xl[pos[img]])
+            depth = 0.5 * np.linalg.norm(p.x[img] - xl[pos[img]], axis=1)
+            area = 1.0 if p.dim == 1 else None
+            for seg, sidx in self._image_segments(which):
+                j = np.searchsorted(img, sidx)
+                foot_j, depth_j = _foot_on_lines(foot[j], p.x[sidx], *seg.edges())
+                depth[j] = depth_j
+                area = float(sum(line.length for line in seg.lines))
+            d = np.zeros(p.n_local)
+            d[img] = depth
+            dv = p.global_vector(d)
+            rho = p.global_vector()
+            if W is not None:
+                W.mult(dv, rho)
+            else:  # the trace of the anisotropic second-moment operators
+                tmp = p.global_vector()
+                rho.zeroEntries()
+                for m in range(p.dim):
+                    self.ops.W[(m, m)].mult(dv, tmp)
+                    rho.axpy(1.0, tmp)
+            r = 2.0 * rho.getArray(readonly=True).copy()
+            r[self.mirror] = 0.0
+            total = comm.allreduce(float((p.volume * r).sum()))
+            if not total > 0.0:
+                raise InputError(f"flux on {bname!r}: its images reach no soil particle")
+            self.flux_src[bname] = r * ((area if area is not None else total) / total)
+            self.flux_measure[bname] = (area, total)  # the face's measure, the discrete one
+            # face cells: soil particles whose image lies within 0.6 of their size of the face
+            first = np.zeros(int(self.mirror.sum()))
+            size = p.volume[img] ** (1.0 / p.dim)
+            first[pos[img]] = (depth < 0.6 * size).astype(float)
+            self._mirror_buf.getArray()[:] = first
+            hit = p.global_vector()
+            self._mirror_scatter.scatter(self._mirror_buf, hit, PETSc.InsertMode.ADD_VALUES,
+                                         PETSc.ScatterMode.REVERSE)
+            self.face_cells[bname] = np.flatnonzero(hit.getArray(readonly=True) > 0.0)
 
     def reflected_heads(self, t: float, h: np.ndarray) -> np.ndarray:
         """The heads of the reflected prescribed-head particles for the soil heads in ``h``
@@ -245,13 +359,13 @@ class SeepageProblem:
                         f"disjoint, or say which wins with precedence=({a!r}, {b!r})")
         if self.has_mirror:  # a global fact: every rank takes the reductions below
             for b in cond:
-                if kinds[b] == "prescribed_head":
-                    continue  # mirror particles with a prescribed head are reflected heads
+                if kinds[b] in ("prescribed_head", "flux"):
+                    continue  # reflected heads; a flux through reflected copies
                 bad = comm.allreduce(int((bits[b] & self.mirror).sum()))
                 if bad:
                     raise InputError(f"boundary {b!r} ({kinds[b]}) includes {bad} mirror "
                                      f"particle(s): eq. (74) particles carry no condition "
-                                     f"(only a prescribed head: a reflected head)")
+                                     f"(only a prescribed head, a reflected head, or a flux)")
         if sc.probes:
             from ..io.probes import locate_probes
 
@@ -420,7 +534,10 @@ class SeepageProblem:
         src = np.zeros(self.p.n_local)
         for bname, cond, idx in self.bc:
             if isinstance(cond, Flux):
-                src[idx] += self._q(bname, cond, t) * self.flux_area[idx] / self.p.volume[idx]
+                if bname in self.flux_src:  # on reflected copies: spread by the operator
+                    src += self._q(bname, cond, t) * self.flux_src[bname]
+                else:
+                    src[idx] += self._q(bname, cond, t) * self.flux_area[idx] / self.p.volume[idx]
         return src
 
     def boundary_inflow_rate(self, t: float) -> float:
@@ -428,7 +545,11 @@ class SeepageProblem:
         local = 0.0
         for bname, cond, idx in self.bc:
             if isinstance(cond, Flux):
-                local += float((self._q(bname, cond, t) * self.flux_area[idx]).sum())
+                if bname in self.flux_src:
+                    local += self._q(bname, cond, t) * float(
+                        (self.p.volume * self.flux_src[bname]).sum())
+                else:
+                    local += float((self._q(bname, cond, t) * self.flux_area[idx]).sum())
         return self.comm.allreduce(local)
 
     def fixed_exchange_rate(self, st: State) -> float:
@@ -510,14 +631,15 @@ class SeepageProblem:
     def limits(self) -> list:
         """The (index, upper bound function, balance key) of every switching boundary."""
         out = []
-        for _, cond, idx in self.bc:
+        for bname, cond, idx in self.bc:
             if isinstance(cond, SeepageFace):
                 out.append((idx, lambda t, i=idx, c=cond: np.full(len(i), c.h_max),
                             "seepage_out"))
             elif isinstance(cond, Spring):
                 out.append((idx, lambda t, i=idx, c=cond: c.H_max - self.z[i], "spring_out"))
             elif isinstance(cond, Flux) and cond.ponding:
-                out.append((idx, lambda t, i=idx, c=cond: np.full(len(i), c.h_max), "runoff"))
+                i = self.face_cells.get(bname, idx)  # reflected copies: the face's cells
+                out.append((i, lambda t, i=i, c=cond: np.full(len(i), c.h_max), "runoff"))
         return out
 
     def apply_limits(self, t: float, h: np.ndarray, balance: dict):
@@ -544,9 +666,10 @@ class SeepageProblem:
             self.comm.Allreduce(local, totals, op=MPI.SUM)  # buffer form: no pickling
             for k, v in zip(keys, totals):
                 balance[k] += float(v)
-        for _, cond, idx in self.bc:
+        for bname, cond, idx in self.bc:
             if isinstance(cond, Flux) and cond.h_min is not None:
-                h[idx] = np.maximum(h[idx], cond.h_min)
+                i = self.face_cells.get(bname, idx)
+                h[i] = np.maximum(h[i], cond.h_min)
 
     def _water_at(self, idx: np.ndarray, h: np.ndarray) -> np.ndarray:
         """Water per volume s(h) at the particles ``idx`` only."""
@@ -663,3 +786,22 @@ def _resolve_links(p: DistributedParticles) -> np.ndarray:
         _, k = cKDTree(x_all[cand]).query(p.x[pending])
         link[pending] = p.gid_all[cand[k]]
     return link
+
+
+def _foot_on_lines(points: np.ndarray, soil: np.ndarray, a: np.ndarray, b: np.ndarray):
+    """For each point, the line of the edge a[e] -> b[e] nearest to it: the foot of ``soil``
+    (the soil particle) on that line and the distance of ``soil`` to it."""
+    t = b - a
+    ln = np.hypot(t[:, 0], t[:, 1])
+    t = t / ln[:, None]
+    rel = points[:, None, :] - a[None, :, :]
+    s = np.einsum("pek,ek->pe", rel, t)
+    sc = np.clip(s, 0.0, ln[None, :])
+    near = a[None] + sc[..., None] * t[None]
+    e = np.argmin(np.linalg.norm(points[:, None, :] - near, axis=2), axis=1)
+    te, ae = t[e], a[e]
+    sf = np.einsum("pk,pk->p", soil - ae, te)
+    foot = ae + sf[:, None] * te
+    n = np.stack([te[:, 1], -te[:, 0]], axis=1)
+    depth = np.abs(np.einsum("pk,pk->p", soil - ae, n))
+    return foot, depth

@@ -33,7 +33,7 @@ EXAMPLE1_PARAMETERS = dict(
 
 def example1_column(*, q: float, dx: float = 0.02, t_end: float = 5.0, n_out: int = 10,
                     output_times=None, name: str = "example1",
-                    boundary: str = "particles") -> Scene:
+                    boundary: str = "particles", specific_storage: float | None = None) -> Scene:
     """The paper's Example 1 (Section 5.1): a 3 m Gardner-soil column over a water table.
 
     ``boundary="particles"`` (the paper's layout): particles every ``dx`` from z = 0 to
@@ -42,10 +42,14 @@ def example1_column(*, q: float, dx: float = 0.02, t_end: float = 5.0, n_out: in
     outside the column. ``boundary="reflected"``: particles at the centres of cells of
     3 m / round(3 m / dx) that tile the column exactly; the water table acts at z = 0 through
     three reflected prescribed-head particles below it
-    (:meth:`~sphpetsc.problem.SeepageProblem._setup_reflected`), and the flux enters the top
-    cell, whose upper face is the surface. Initially h = -z (equilibrium with the water
+    (:meth:`~sphpetsc.problem.SeepageProblem._setup_reflected`), and the flux through three
+    reflected copies above the surface
+    (:meth:`~sphpetsc.problem.SeepageProblem._setup_flux_images`). Initially h = -z (equilibrium with the water
     table); from t = 0 a flux ``q`` (m/day, > 0 infiltration, < 0 evaporation) at the top
-    particle, with the ponding switch (h <= 0).
+    particle, with the ponding switch (h <= 0). ``specific_storage`` (1/m): None for the
+    compressibilities of Table 3 (eq. 30), 0 for the rigid soil of the Srivastava & Yeh
+    solution (the compressibility alone moves h by ~3e-4 m at t = 0.5 day: the exact
+    solution's model has none).
     """
     if boundary not in ("particles", "reflected"):
         raise InputError(f"example 1 column: boundary = {boundary!r}; valid: 'particles', "
@@ -64,17 +68,20 @@ def example1_column(*, q: float, dx: float = 0.02, t_end: float = 5.0, n_out: in
         n = max(int(round(p["height"] / dx)), 10)
         dx = p["height"] / n
         cells = (np.arange(n) + 0.5) * dx
-        z = np.concatenate([-cells[2::-1], cells])  # three reflections below z = 0
-        mirror = np.concatenate([[5, 4, 3], np.full(n, -1)])
+        # three reflections below z = 0 (the water table) and above z = 3 m (the surface:
+        # copies, through which the flux enters, spread by the operator)
+        z = np.concatenate([-cells[2::-1], cells, p["height"] + cells[:3]])
+        mirror = np.concatenate([[5, 4, 3], np.full(n, -1), n + 2 - np.arange(3)])
         water_table = z < 0.0
-        top = np.arange(len(z)) == len(z) - 1
+        top = z > p["height"]
     else:
         z = dx * np.arange(-3, int(round(p["height"] / dx)) + 1)
         water_table, top = z <= 0.5 * dx, z >= p["height"] - 0.5 * dx
     # ---- Soil ---------------------------------------------------------------------------------
     soil = from_name("gardner", S_sat=p["S_sat"], S_res=p["S_res"], alpha=p["alpha"])
     material = Material(soil=soil, k_sat=p["k_sat"], porosity=p["porosity"], dim=1,
-                        storage=storage_coefficient(p["K_w"], p["K_s"], p["porosity"]),
+                        storage=(storage_coefficient(p["K_w"], p["K_s"], p["porosity"])
+                                 if specific_storage is None else float(specific_storage)),
                         k_unit="m/day", name="Table 3")
     scene = Scene(points=z[:, None], volumes=dx, h=1.3 * dx, name=name, mirror=mirror,
                   boundaries={"water_table": water_table, "top": top},
