@@ -36,8 +36,8 @@ Crank-Nicolson, second order in time; 1: backward Euler, the default). The booki
 balance mix the end- and start-of-step rates with the same weights, so the balance stays
 exact.
 
-Time step: adaptive — grows by ``-seepage_dt_grow`` (1.5) when SNES converges in fewer than
-``-seepage_easy_its`` (4) iterations, is cut by ``-seepage_dt_cut`` (0.5) and the step retried
+Time step: adaptive — grows by ``-seepage_dt_grow`` (1.5) when no SNES solve of the step
+(one per active-set sweep) took more than ``-seepage_easy_its`` (6) iterations, is cut by ``-seepage_dt_cut`` (0.5) and the step retried
 when SNES or KSP diverges (at most ``-seepage_max_retries`` times, then a SolverError), never
 steps past an output time, and is bounded by ``-seepage_dt_max``. Every rejection is counted.
 With ``-seepage_dh_max D`` (m; default off) a converged step whose largest pressure-head change
@@ -542,10 +542,14 @@ class ImplicitSolver:
             self.active[:] = False
         self._f_prev_sweep = np.inf
         saved = None  # (x, active, active_value) of the last solved sweep, before its set change
+        #: the most SNES iterations of one sweep: the step-size control's measure of how
+        #: hard the nonlinear solve was (the sweeps' sum also counts active-set changes)
+        self.sweep_its_max = 0
         for sweep in range(self.active_its):
             self.snes.solve(None, x)
             reason = self.snes.getConvergedReason()
             total_its += self.snes.getIterationNumber()
+            self.sweep_its_max = max(self.sweep_its_max, self.snes.getIterationNumber())
             total_lin += self.snes.getLinearSolveIterations()
             if reason <= 0:
                 return False, total_its, total_lin, "SNES " + reason_name(
@@ -776,10 +780,11 @@ class ImplicitSolver:
         if th < 1.0:
             self._old_rate = self._last_div + self._last_src
         # iteration-count control: grow when SNES converged easily, shrink when it
-        # struggled; an output-time clip of this step does not carry over
-        if retries or dt >= dt_wanted * (1 - 1e-12) or its > self.easy:
+        # struggled (the hardest sweep of the step: a re-solve after the seepage face grew
+        # is a new, easy, solve, not a harder one); an output-time clip does not carry over
+        its_step = max(self.sweep_its_max, 1)
+        if retries or dt >= dt_wanted * (1 - 1e-12) or its_step > self.easy:
             dt_wanted = dt
-        its_step = max(its, 1)
         factor = self.grow if its_step <= self.easy else max(self.cut, self.easy / its_step)
         return h_new, self.t_new, dt_wanted * factor, {
             "rejected": rejected, "its": its_total, "lin": lin_total, "reason": reason}
