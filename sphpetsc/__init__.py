@@ -31,6 +31,7 @@ _compat.install()
 _PUBLIC = {
     "Scene": "sphpetsc.scene", "PrescribedHead": "sphpetsc.scene", "Flux": "sphpetsc.scene",
     "SeepageFace": "sphpetsc.scene", "Spring": "sphpetsc.scene",
+    "FreeDrainage": "sphpetsc.scene", "column": "sphpetsc.scene",
     "equilibrium": "sphpetsc.scene", "hydrostatic_below": "sphpetsc.scene",
     "constant": "sphpetsc.scene", "Material": "sphpetsc.scene.materials",
     "Domain": "sphpetsc.scene.geometry", "make_solver": "sphpetsc.time",

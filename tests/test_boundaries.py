@@ -234,3 +234,61 @@ def test_flux_through_reflected_copies_is_the_prescribed_total():
     assert abs(discrete - area) < 1e-3  # the operator's own face measure is close to A
     np.testing.assert_allclose(pb.boundary_inflow_rate(0.0), 0.1, rtol=1e-14)
     assert sorted(z[pb.face_cells["top"]]) == [3.0 - 0.025]
+
+
+def _vg_column(top, bottom, initial, t_end, dx=0.05, height=2.0):
+    from sphpetsc.scene import column
+    from sphpetsc.scene.soils import from_name
+
+    soil = from_name("van_genuchten_mualem", S_sat=1.0, S_res=0.02, g_a=2.24, g_n=2.286,
+                     g_l=0.0)
+    mat = Material(soil=soil, k_sat=1.0, porosity=0.36, storage=0.0, dim=1, k_unit="m/day")
+    return column(height=height, dx=dx, material=mat, top=top, bottom=bottom,
+                  initial=initial, output_times=[t_end])
+
+
+@pytest.mark.parametrize("integrator", ["implicit", "explicit"])
+def test_free_drainage_carries_the_gravity_flow(integrator):
+    """Free drainage (unit gradient) at the base of a column with a flux q at the top: the
+    steady state is uniform, k(h) = q, at any spacing. Implicit Newton reaches it from
+    h = -1 m; the explicit integrator started there keeps it; the outflow is booked."""
+    from sphpetsc.scene import FreeDrainage, Flux
+
+    q = 0.1
+    sc = _vg_column(Flux(q=q), FreeDrainage(), lambda x: -1.0 + 0 * x[:, 0], 200.0)
+    sim = ImplicitSolver(sc, method="newton")
+    s = sim.run(None)
+    soil = ~sim.pb.mirror
+    k = sim.pb.state(sim.h_final.copy()).kr[soil]
+    np.testing.assert_allclose(k, q, rtol=1e-8)
+    assert s["water_balance_error"] < 1e-9
+    if integrator == "explicit":
+        h_star = float(sim.h_final[soil].mean())
+        sc = _vg_column(Flux(q=q), FreeDrainage(), lambda x: h_star + 0 * x[:, 0], 1.0)
+        ex = ExplicitSolver(sc)
+        s = ex.run(None)
+        np.testing.assert_allclose(ex.h_final[~ex.pb.mirror], h_star, rtol=0, atol=1e-9)
+    last = s["water_balance"][-1]
+    assert abs(last["boundary_in"] + last["flux_in"]) < 1e-6 * last["flux_in"] or \
+        integrator == "implicit"  # steady: what enters at the top leaves at the base
+
+
+def test_free_drainage_only_on_reflected_copies():
+    from sphpetsc.errors import InputError
+    from sphpetsc.scene import FreeDrainage
+
+    sc, _ = reflected_column()
+    sc.boundaries["soil"] = ~np.asarray(sc.mirror >= 0)
+    sc.add_condition("soil", FreeDrainage())
+    with pytest.raises(InputError, match="free drainage"):
+        ImplicitSolver(sc, method="newton")
+
+
+def test_column_builder_refuses_bad_input():
+    from sphpetsc.errors import InputError
+    from sphpetsc.scene import column
+
+    with pytest.raises(InputError, match="dx"):
+        column(height=1.0, dx=0.5, material=SAT)
+    with pytest.raises(InputError, match="top"):
+        column(height=1.0, dx=0.05, material=SAT, top="flux")

@@ -8,8 +8,8 @@ from petsc4py import PETSc
 
 from ..app import options
 from ..errors import InputError, SolverError
-from ..scene.conditions import (Flux, PrescribedHead, SeepageFace, Spring, _as_function,
-                                checked_value)
+from ..scene.conditions import (Flux, FreeDrainage, PrescribedHead, SeepageFace, Spring,
+                                _as_function, checked_value)
 from ..scene.scene import Scene
 from ..sph.assembly import SPHOperators
 from ..sph.kernels import KERNELS
@@ -187,6 +187,24 @@ class SeepageProblem:
         #: reflected prescribed heads exist somewhere: a global fact (fixed_values scatters)
         self.has_reflect = bool(comm.allreduce(int(self.reflect.any()), op=MPI.MAX))
         self.mirror_copy = self.mirror & ~self.reflect  # eq. (74): copy H and k
+        #: free-drainage images: copy h (not H) and k of their soil particle (unit gradient)
+        self.drain = np.zeros(p.n_local, bool)
+        for bname, cond, idx in self.bc:
+            if isinstance(cond, FreeDrainage):
+                soil = comm.allreduce(int((~self.mirror[idx]).sum()))  # collective decision
+                if soil:
+                    raise InputError(f"free drainage on {bname!r}: it acts on reflected copies "
+                                     f"(a column's images, or layers={{seg: 'reflected'}}); "
+                                     f"{soil} selected particle(s) are soil particles")
+                self.drain[idx] = True
+        self.has_drain = bool(comm.allreduce(int(self.drain.any()), op=MPI.MAX))
+        self._drain_sel = None
+        if self.has_drain:
+            xl = self._link_coordinates()
+            copy = self.mirror_copy[self.mirror]
+            self._drain_sel = self.drain[self.mirror][copy]  # among the copies (link order)
+            gz_link = xl[:, -1] if self.scene.gravity else np.zeros(len(xl))
+            self._drain_shift = (self.gravity_z[self.drain] - gz_link[self.drain[self.mirror]])
         self._setup_flux_images()
         if not self.has_reflect:
             return
@@ -359,8 +377,8 @@ ho_j ,
                         f"disjoint, or say which wins with precedence=({a!r}, {b!r})")
         if self.has_mirror:  # a global fact: every rank takes the reductions below
             for b in cond:
-                if kinds[b] in ("prescribed_head", "flux"):
-                    continue  # reflected heads; a flux through reflected copies
+                if kinds[b] in ("prescribed_head", "flux", "free_drainage"):
+                    continue  # reflected heads; a flux or free drainage through copies
                 bad = comm.allreduce(int((bits[b] & self.mirror).sum()))
                 if bad:
                     raise InputError(f"boundary {b!r} ({kinds[b]}) includes {bad} mirror "
@@ -513,7 +531,10 @@ ho_j ,
         tmp.getArray()[:] = st.kr
         self._mirror_scatter.scatter(tmp, self._mirror_buf)
         copy = ~self._reflect_sel if self.has_reflect else slice(None)
-        st.H[self.mirror_copy] = Hm[copy]
+        Hc = Hm[copy]
+        if self._drain_sel is not None:  # free drainage: h_m = h_k, H_m = H_k - z_k + z_m
+            Hc[self._drain_sel] += self._drain_shift
+        st.H[self.mirror_copy] = Hc
         st.kr[self.mirror_copy] = self._mirror_buf.getArray(readonly=True)[copy]
 
     def divergence(self, st: State, out: PETSc.Vec) -> PETSc.Vec:
@@ -566,7 +587,8 @@ ho_j ,
         correction of eq. 57 and any pair asymmetry of disordered sets) is not booked here and
         shows up as the balance error.
         """
-        held = (self.fixed & ~self.mirror) | self.reflect  # prescribed heads, reflected too
+        # prescribed heads, reflected ones and free-drainage images: water crosses there
+        held = (self.fixed & ~self.mirror) | self.reflect | self.drain
         if getattr(self, "_has_fixed", None) is None:  # a global fact, decided once
             self._has_fixed = bool(self.comm.allreduce(int(held.any())))
         self.last_exchange_gross = 0.0
@@ -626,7 +648,10 @@ ho_j ,
         self._mirror_scatter.scatter(self._g, self._mirror_buf)
         Hm = self._mirror_buf.getArray(readonly=True)
         copy = ~self._reflect_sel if self.has_reflect else slice(None)
-        h[self.mirror_copy] = Hm[copy] - self.gravity_z[self.mirror_copy]
+        Hc = Hm[copy].copy()
+        if self._drain_sel is not None:
+            Hc[self._drain_sel] += self._drain_shift
+        h[self.mirror_copy] = Hc - self.gravity_z[self.mirror_copy]
 
     def limits(self) -> list:
         """The (index, upper bound function, balance key) of every switching boundary."""

@@ -3,12 +3,14 @@
 Nothing here discretises or solves; :mod:`sphpetsc.problem` and :mod:`sphpetsc.time` do.
 """
 
-from .conditions import BOUNDARY_CONDITIONS, Flux, PrescribedHead, SeepageFace, Spring
+from .column import column
+from .conditions import (BOUNDARY_CONDITIONS, Flux, FreeDrainage, PrescribedHead, SeepageFace,
+                         Spring)
 from .generated import DomainScene, Lattice, MultiRes, Voronoi
 from .initial import constant, equilibrium, hydrostatic_below
 from .scene import Scene
 from .selectors import above, below, everywhere, on, region, where
 
 __all__ = ["Scene", "DomainScene", "Lattice", "Voronoi", "MultiRes", "PrescribedHead", "Flux",
-           "SeepageFace", "Spring", "BOUNDARY_CONDITIONS", "equilibrium", "hydrostatic_below",
+           "SeepageFace", "Spring", "FreeDrainage", "column", "BOUNDARY_CONDITIONS", "equilibrium", "hydrostatic_below",
            "constant", "on", "region", "below", "above", "where", "everywhere"]

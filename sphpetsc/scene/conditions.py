@@ -17,7 +17,8 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["PrescribedHead", "Flux", "SeepageFace", "Spring", "BOUNDARY_CONDITIONS"]
+__all__ = ["PrescribedHead", "Flux", "SeepageFace", "Spring", "FreeDrainage",
+           "BOUNDARY_CONDITIONS"]
 
 BOUNDARY_CONDITIONS: dict[str, type] = {}
 
@@ -152,6 +153,21 @@ class Spring:
         _finite_number(boundary, self.kind, "H_max", self.H_max)
 
 
+@_register
+@dataclass
+class FreeDrainage:
+    """Free drainage (unit gradient): ∂h/∂n = 0 across the boundary, so that water leaves a
+    column's base at the rate k(h) under gravity alone (a water table far below; HYDRUS's
+    "free drainage"). Acts on reflected copies (``layers={seg: "reflected"}`` or the image
+    particles of a column): each image takes the pressure head and k of its soil particle
+    (the continuation that is even in h), so the pairs across the face carry the gravity
+    flow; that water is booked like a prescribed head's exchange.
+    """
+
+    kind = "free_drainage"
+
+    def check(self, boundary: str):
+        pass
 
 
 def make_condition(condition, **params):

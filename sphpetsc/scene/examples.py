@@ -9,6 +9,7 @@ from ..errors import InputError
 from ..sph.operators import SECOND_DERIVATIVE_SCHEMES
 from .geometry import Interval
 
+from .column import column
 from .conditions import Flux, PrescribedHead
 from .materials import Material, storage_coefficient
 from .scene import Scene
@@ -62,33 +63,25 @@ def example1_column(*, q: float, dx: float = 0.02, t_end: float = 5.0, n_out: in
             ("q", q, bool(np.isfinite(q)) if not callable(q) else True, "finite")):
         if not ok:
             raise InputError(f"example 1 column: {what} = {value!r} is invalid; valid: {valid}")
-    # ---- Particles ----------------------------------------------------------------------------
-    mirror = None
-    if boundary == "reflected":
-        n = max(int(round(p["height"] / dx)), 10)
-        dx = p["height"] / n
-        cells = (np.arange(n) + 0.5) * dx
-        # three reflections below z = 0 (the water table) and above z = 3 m (the surface:
-        # copies, through which the flux enters, spread by the operator)
-        z = np.concatenate([-cells[2::-1], cells, p["height"] + cells[:3]])
-        mirror = np.concatenate([[5, 4, 3], np.full(n, -1), n + 2 - np.arange(3)])
-        water_table = z < 0.0
-        top = z > p["height"]
-    else:
-        z = dx * np.arange(-3, int(round(p["height"] / dx)) + 1)
-        water_table, top = z <= 0.5 * dx, z >= p["height"] - 0.5 * dx
     # ---- Soil ---------------------------------------------------------------------------------
     soil = from_name("gardner", S_sat=p["S_sat"], S_res=p["S_res"], alpha=p["alpha"])
     material = Material(soil=soil, k_sat=p["k_sat"], porosity=p["porosity"], dim=1,
                         storage=(storage_coefficient(p["K_w"], p["K_s"], p["porosity"])
                                  if specific_storage is None else float(specific_storage)),
                         k_unit="m/day", name="Table 3")
-    scene = Scene(points=z[:, None], volumes=dx, h=1.3 * dx, name=name, mirror=mirror,
+    times = (np.linspace(0.0, t_end, n_out + 1)[1:] if output_times is None
+             else np.asarray(output_times, float))
+    probes = {"surface": [p["height"]], "mid": [p["height"] / 2]}
+    if boundary == "reflected":  # cells tiling [0, 3 m]; the conditions act at the faces
+        return column(height=p["height"], dx=dx, material=material, name=name,
+                      bottom=PrescribedHead(H=0.0), top=Flux(q=q, ponding=True),
+                      initial=lambda x: -x[:, -1], output_times=times, probes=probes)
+    # ---- Particles (the paper's layout) ------------------------------------------------------
+    z = dx * np.arange(-3, int(round(p["height"] / dx)) + 1)
+    water_table, top = z <= 0.5 * dx, z >= p["height"] - 0.5 * dx
+    scene = Scene(points=z[:, None], volumes=dx, h=1.3 * dx, name=name,
                   boundaries={"water_table": water_table, "top": top},
-                  initial=lambda x: -x[:, -1],
-                  output_times=(np.linspace(0.0, t_end, n_out + 1)[1:] if output_times is None
-                                else np.asarray(output_times, float)),
-                  probes={"surface": [p["height"]], "mid": [p["height"] / 2]},
+                  initial=lambda x: -x[:, -1], output_times=times, probes=probes,
                   domain=Interval(0.0, p["height"]))
     scene.set_material(0, material)
     # ---- Boundary conditions --------------------------------------------------------------------

@@ -225,14 +225,14 @@ class Scene:
                         f"or say which wins with Scene(precedence=({a!r}, {b!r}))")
         if self.mirror is not None:
             for b in names:
-                if with_cond[b][0] in ("prescribed_head", "flux"):
+                if with_cond[b][0] in ("prescribed_head", "flux", "free_drainage"):
                     continue  # reflected heads; a flux through reflected copies
                 bad = np.flatnonzero(masks[b] & (self.mirror >= 0))
                 if bad.size:
                     raise InputError(f"boundary {b!r} ({with_cond[b][0]}) includes mirror "
                                      f"particles (ids {', '.join(map(str, bad[:8]))}): eq. (74) "
                                      f"particles copy their soil particle and carry no condition other than a "
-                                     f"prescribed head or a flux")
+                                     f"prescribed head, a flux or free drainage")
 
     def condition_masks(self) -> dict[str, np.ndarray]:
         """The particles each condition acts on, after :attr:`precedence` (disjoint)."""
