@@ -292,3 +292,89 @@ def test_column_builder_refuses_bad_input():
         column(height=1.0, dx=0.5, material=SAT)
     with pytest.raises(InputError, match="top"):
         column(height=1.0, dx=0.05, material=SAT, top="flux")
+
+
+def _switch_column(kind, integrator, dx):
+    from sphpetsc.scene import Flux, column
+    from sphpetsc.scene.soils import from_name
+
+    soil = from_name("van_genuchten_mualem", S_sat=1.0, S_res=0.02, g_a=2.24, g_n=2.286,
+                     g_l=0.0)
+    mat = Material(soil=soil, k_sat=1.0, porosity=0.36, storage=1e-4, dim=1, k_unit="m/day")
+    if kind == "rain":  # more than the soil takes: the face holds at h_max = -0.3 m
+        top, t_end, init = Flux(q=3.0, h_max=-0.3), 0.1, (lambda x: -1.0 + 0 * x[:, 0])
+    else:  # more evaporation than the soil gives: the face holds at h_min = -10 m
+        top, t_end, init = Flux(q=-0.05, h_min=-10.0), 0.3, (lambda x: -x[:, 0])
+    sc = column(height=1.0, dx=dx, material=mat, top=top,
+                bottom=PrescribedHead(pressure_head=0.0), initial=init,
+                output_times=np.linspace(0.0, t_end, 6)[1:])
+    if integrator == "explicit":  # the h-form update loses O(dt) water (eq. 62): a small
+        # CFL number for the rain, whose front moves fast (balance 2.6e-2 at 0.1, 5.4e-3 here)
+        return ExplicitSolver(sc, cfl=0.025 if kind == "rain" else 0.1)
+    method, theta = {"newton": ("newton", 1.0), "modified-picard": ("modified-picard", 1.0),
+                     "crank-nicolson": ("newton", 0.5)}[integrator]
+    return ImplicitSolver(sc, method=method, theta=theta, dt_max=t_end / 50)
+
+
+@pytest.mark.parametrize("kind", ["rain", "evaporation"])
+def test_flux_limits_switch_at_the_face_under_every_integrator(kind):
+    """Issue 11, deliverable 3: a flux with a ponding limit (rain beyond the infiltration
+    capacity) and one with a drying limit (evaporation beyond what the soil supplies) switch
+    at the face itself under Newton, modified Picard, Crank-Nicolson and the explicit
+    integrator: the same state in the summary, the actual flux (prescribed minus runoff)
+    below the prescribed one and the same under all four (1 %), and the balance closed."""
+    actual = {}
+    for integ in ("newton", "modified-picard", "crank-nicolson", "explicit"):
+        sim = _switch_column(kind, integ, 0.1)
+        s = sim.run(None)
+        state = s["surface"]["top"]
+        assert state["state"] == ("ponded" if kind == "rain" else "drying limit"), state
+        b = s["water_balance"][-1]
+        actual[integ] = b["flux_in"] - b["runoff"]
+        # the limit took effect: rain ran off (runoff > 0), evaporation went unmet (< 0)
+        assert b["runoff"] * np.sign(b["flux_in"]) > 0.01 * abs(b["flux_in"]), b
+        assert s["water_balance_error"] < (1e-2 if integ == "explicit" else 1e-7), integ
+        if integ != "explicit":
+            assert s["water_balance"][-1].get("balance_error_discrete_rel", 0) < 1e-7
+    ref = actual["newton"]
+    for integ, a in actual.items():
+        assert abs(a - ref) < 0.01 * abs(ref), (integ, actual)
+
+
+def test_evaporation_limit_column_reaches_the_limit_and_stays_below_potential():
+    """The evaporation column of issue 11 (q = -0.002 m/day, h_min = -1000 m, 3 m of the vG
+    soil over a water table) on 0.05 m cells: the face reaches its limit within 2 days, and
+    the actual evaporation rate at the end is below half of the potential one (the fine-grid
+    finite-volume reference, bench/richards_fv.py, gives 0.18 of it at 2 days)."""
+    from sphpetsc.scene import Flux, column
+    from sphpetsc.scene.soils import from_name
+
+    soil = from_name("van_genuchten_mualem", S_sat=1.0, S_res=0.02, g_a=2.24, g_n=2.286,
+                     g_l=0.0)
+    mat = Material(soil=soil, k_sat=1.0, porosity=0.36, storage=0.0, dim=1, k_unit="m/day")
+    sc = column(height=3.0, dx=0.05, material=mat, top=Flux(q=-0.002, h_min=-1000.0),
+                bottom=PrescribedHead(pressure_head=0.0), output_times=[1.9, 2.0])
+    s = ImplicitSolver(sc, method="newton").run(None)
+    assert s["surface"]["top"]["state"] == "drying limit"
+    a, b = s["water_balance"][-2:]
+    rate = ((b["flux_in"] - b["runoff"]) - (a["flux_in"] - a["runoff"])) / 0.1
+    assert -0.002 * 0.5 < rate < 0.0, rate
+    assert s["water_balance_error"] < 1e-8
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("kind", ["rain", "evaporation"])
+def test_flux_face_switch_same_on_1_2_3_ranks(tmp_path, kind):
+    """The face switch decides collectively: the same heads, face state and runoff on 1, 2
+    and 3 ranks; on 3 ranks one rank owns none of the face's images."""
+    res = []
+    for n in (1, 2, 3):
+        out = tmp_path / f"r{n}.json"
+        mpirun(n, [str(__import__("pathlib").Path(__file__).parent / "mpi_scripts"
+                       / "surface.py"), str(out), kind], timeout=240)
+        res.append(json.loads(out.read_text()))
+    assert 0 in res[2]["owners"]
+    for r in res[1:]:
+        assert r["surface"] == res[0]["surface"]
+        np.testing.assert_allclose(r["h"], res[0]["h"], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(r["runoff"], res[0]["runoff"], rtol=1e-9)

@@ -168,17 +168,21 @@ class SeepageProblem:
         self.discretisation = self._check_discretisation()
 
     def _setup_reflected(self) -> None:
-        r"""Reflected prescribed heads (collective): a mirror particle on a prescribed-head
-        boundary is the reflection of its linked soil particle k across the boundary, which
-        lies half-way between them, at :math:`x_f = (x_g + x_k)/2`. It takes the
-        antisymmetric value
+        r"""Reflected images (collective). A mirror particle g linked to soil particle k is
+        the reflection of k across a boundary that lies half-way between them, at the face
+        point :math:`x_f` (:meth:`_face_points`). Its rule depends on the condition of its
+        boundary:
 
-        .. math:: H_g = 2 H_b(x_f, t) - H_k,
+        * prescribed head: the antisymmetric value :math:`H_g = 2 H_b(x_f, t) - H_k`, so that
+          the SPH interpolation of H passes through :math:`H_b` at the boundary itself (exact
+          for a linear H); its k_r is that of its own head (``reflect``);
+        * flux at a limit (ponding, drying; ``face_held``, see :meth:`update_surface`): the
+          same with :math:`H_b = h_{lim} + z_f`;
+        * no condition, or a flux: a copy of H and k (eq. 74; even; ``mirror_copy``);
+        * free drainage: a copy of h and k (``drain``).
 
-        so that the SPH interpolation of H passes through the prescribed :math:`H_b` at the
-        boundary itself (exact for a linear H) instead of at a particle half a spacing inside;
-        its k_r is that of its own head. The soil particles next to the boundary are free
-        particles with their full volume, so the particle volumes tile the domain."""
+        The soil particles next to the boundary are free particles with their full volume,
+        so the particle volumes tile the domain."""
         p, comm = self.p, self.comm
         self.reflect = np.zeros(p.n_local, bool)
         for _, cond, idx in self.bc:
@@ -186,7 +190,9 @@ class SeepageProblem:
                 self.reflect[idx] = self.mirror[idx]
         #: reflected prescribed heads exist somewhere: a global fact (fixed_values scatters)
         self.has_reflect = bool(comm.allreduce(int(self.reflect.any()), op=MPI.MAX))
-        self.mirror_copy = self.mirror & ~self.reflect  # eq. (74): copy H and k
+        #: flux images held at a limit act as reflected heads of the limit (dynamic)
+        self.face_held = np.zeros(p.n_local, bool)
+        self.face_value = np.zeros(p.n_local)
         #: free-drainage images: copy h (not H) and k of their soil particle (unit gradient)
         self.drain = np.zeros(p.n_local, bool)
         for bname, cond, idx in self.bc:
@@ -198,20 +204,31 @@ class SeepageProblem:
                                      f"{soil} selected particle(s) are soil particles")
                 self.drain[idx] = True
         self.has_drain = bool(comm.allreduce(int(self.drain.any()), op=MPI.MAX))
-        self._drain_sel = None
-        if self.has_drain:
-            xl = self._link_coordinates()
-            copy = self.mirror_copy[self.mirror]
-            self._drain_sel = self.drain[self.mirror][copy]  # among the copies (link order)
-            gz_link = xl[:, -1] if self.scene.gravity else np.zeros(len(xl))
-            self._drain_shift = (self.gravity_z[self.drain] - gz_link[self.drain[self.mirror]])
+        self._xl = self._face_all = None
+        self._shift_m = np.zeros(int(self.mirror.sum()))
+        if self._mirror_scatter is not None:  # mirror particles exist: a scene fact
+            self._xl = self._link_coordinates()
+            self._face_all = self._face_points(self._xl, self.mirror)  # mirror order
+            if self.has_drain:  # H_m = H_k - z_k + z_m
+                gz_link = self._xl[:, -1] if self.scene.gravity else np.zeros(len(self._xl))
+                dm = self.drain[self.mirror]
+                self._shift_m[dm] = self.gravity_z[self.drain] - gz_link[dm]
         self._setup_flux_images()
-        if not self.has_reflect:
-            return
-        xl = self._link_coordinates()
-        sel = self.reflect[self.mirror]  # reflected among the mirror particles (link order)
-        self._reflect_sel = sel
-        self._reflect_face = self._face_points(xl[sel], self.reflect)
+
+    @property
+    def mirror_copy(self) -> np.ndarray:
+        """Images that copy their soil particle (H and k; h and k for free drainage)."""
+        return self.mirror & ~self.reflect & ~self.face_held
+
+    @property
+    def odd(self) -> np.ndarray:
+        """Images holding 2 H_b - H_k: reflected prescribed heads and held flux faces."""
+        return self.reflect | self.face_held
+
+    @property
+    def has_odd(self) -> bool:
+        """Odd images may exist (a global fact: reflected heads, or a switching flux face)."""
+        return self.has_reflect or self.has_surface
 
     def _link_coordinates(self) -> np.ndarray:
         """Coordinates of the soil particle each mirror particle links to (mirror order;
@@ -263,64 +280,67 @@ class SeepageProblem:
         copies give ψ_g = −d_g where the linear continuation has +d_g; the difference of the
         two SPH Laplacians,
 
-        .. math:: 
-ho_i = 2 \sum_{g} W_{ig}\, d_g \;\;(\ge 0), \qquad
-                  s_i = q\, A\, 
-ho_i ig/ 	extstyle\sum_j V_j 
-ho_j ,
+        .. math:: \rho_i = 2 \sum_{g} W_{ig}\, d_g \;\;(\ge 0), \qquad
+                  s_i = q\, c\, \rho_i, \quad c = A \big/ \textstyle\sum_j V_j \rho_j ,
 
         is the source that makes the even continuation act as a flux q through the face
         (exact for a linear head; the total is q A exactly, with A the face's measure: 1 per
         unit area in 1D, the segment's length for a DomainScene layer, else the discrete
-        Σ V ρ). ``self.flux_src[name]`` holds s/q per soil particle; ``self.face_cells[name]``
-        the soil particles whose images lie in the first row (they carry the ponding and
-        drying limits)."""
+        Σ V ρ). Image g's share of the face is :math:`a_g = 2 c\, d_g \sum_i V_i W_{ig}`.
+        With ponding (h_max) or a drying limit (h_min) the face switches, image by image in
+        2D and as a whole in 1D, to a reflected head of the limit (:meth:`update_surface`).
+        ``self.flux_src[name]`` holds s/q per soil particle with every image free."""
         p, comm = self.p, self.comm
-        self.flux_src, self.face_cells, self.flux_measure = {}, {}, {}
+        self.flux_src, self.face_cells, self.flux_measure, self._fimg = {}, {}, {}, {}
         on_images = [(b, c, idx) for b, c, idx in self.bc if isinstance(c, Flux)]
         flags = [comm.allreduce(int(self.mirror[idx].any()), op=MPI.MAX)
                  for _, _, idx in on_images]  # one reduction per Flux: the same on every rank
         todo = [bc for bc, f in zip(on_images, flags) if f]
+        #: some flux on reflected copies can switch to a limit: a global fact
+        self.has_surface = any(c.ponding or c.h_min is not None for _, c, _ in todo)
+        self._surface_held = {}  # condition -> global number of held images
         if not todo:
             return
-        xl = self._link_coordinates()
+        xl = self._xl
         pos = np.full(p.n_local, -1)
         pos[self.mirror] = np.arange(int(self.mirror.sum()))
-        W = self.ops.W[self.ops.components[0]] if self.ops.laplacian_only else None
+        vsoil = p.global_vector(np.where(self.mirror, 0.0, p.volume))
+        colsum = p.global_vector()
+        self._lap_transpose(vsoil, colsum)  # sum_i V_i W_ig over soil rows i
         for bname, cond, idx in todo:
             img = idx[self.mirror[idx]]
-            if len(idx) != len(img):
+            bad = comm.allreduce(int(len(idx) != len(img)))
+            if bad:
                 raise InputError(f"flux on {bname!r}: mix of image and soil particles; a flux on "
                                  f"reflected copies selects only the images")
             which = np.zeros(p.n_local, bool)
             which[img] = True
-            foot = 0.5 * (p.x[img] + xl[pos[img]])
             depth = 0.5 * np.linalg.norm(p.x[img] - xl[pos[img]], axis=1)
+            # outward unit normal: from the soil particle to its image (across the face)
+            normal = (p.x[img] - xl[pos[img]]) / np.maximum(2.0 * depth, 1e-300)[:, None]
             area = 1.0 if p.dim == 1 else None
             for seg, sidx in self._image_segments(which):
                 j = np.searchsorted(img, sidx)
-                foot_j, depth_j = _foot_on_lines(foot[j], p.x[sidx], *seg.edges())
-                depth[j] = depth_j
+                foot_j, depth_j = _foot_on_lines(0.5 * (p.x[sidx] + xl[pos[sidx]]), p.x[sidx],
+                                                 *seg.edges())
+                depth[j] = depth_j  # to the face line (a corner image: to its own face)
+                normal[j] = (p.x[sidx] - foot_j) / np.maximum(depth_j, 1e-300)[:, None]
                 area = float(sum(line.length for line in seg.lines))
             d = np.zeros(p.n_local)
             d[img] = depth
-            dv = p.global_vector(d)
-            rho = p.global_vector()
-            if W is not None:
-                W.mult(dv, rho)
-            else:  # the trace of the anisotropic second-moment operators
-                tmp = p.global_vector()
-                rho.zeroEntries()
-                for m in range(p.dim):
-                    self.ops.W[(m, m)].mult(dv, tmp)
-                    rho.axpy(1.0, tmp)
-            r = 2.0 * rho.getArray(readonly=True).copy()
-            r[self.mirror] = 0.0
+            r = self._spread(d)
             total = comm.allreduce(float((p.volume * r).sum()))
             if not total > 0.0:
                 raise InputError(f"flux on {bname!r}: its images reach no soil particle")
-            self.flux_src[bname] = r * ((area if area is not None else total) / total)
+            c = (area if area is not None else total) / total
+            self.flux_src[bname] = r * c
             self.flux_measure[bname] = (area, total)  # the face's measure, the discrete one
+            share = 2.0 * c * depth * colsum.getArray(readonly=True)[img]
+            # the outward normal's z component (gravity's part of ∂h/∂n; 0 without gravity)
+            nz = normal[:, -1] if self.scene.gravity else np.zeros(len(img))
+            self._fimg[bname] = dict(img=img, d=d, c=c, share=share, nz=nz, depth=depth,
+                                     src=self.flux_src[bname])
+            self._surface_held[bname] = 0
             # face cells: soil particles whose image lies within 0.6 of their size of the face
             first = np.zeros(int(self.mirror.sum()))
             size = p.volume[img] ** (1.0 / p.dim)
@@ -331,16 +351,201 @@ ho_j ,
                                          PETSc.ScatterMode.REVERSE)
             self.face_cells[bname] = np.flatnonzero(hit.getArray(readonly=True) > 0.0)
 
-    def reflected_heads(self, t: float, h: np.ndarray) -> np.ndarray:
-        """The heads of the reflected prescribed-head particles for the soil heads in ``h``
-        (collective when the scene has any; see :meth:`_setup_reflected`)."""
-        if not self.has_reflect:
+    def _lap_transpose(self, v: PETSc.Vec, out: PETSc.Vec):
+        """out = (Σ_m W_mm)^T v: the isotropic Laplacian weights, transposed (collective)."""
+        if self.ops.laplacian_only:
+            self.ops.W[self.ops.components[0]].multTranspose(v, out)
+            return
+        tmp = out.duplicate()
+        out.zeroEntries()
+        for m in range(self.p.dim):
+            self.ops.W[(m, m)].multTranspose(v, tmp)
+            out.axpy(1.0, tmp)
+        tmp.destroy()
+
+    def _spread(self, d: np.ndarray) -> np.ndarray:
+        """ρ = 2 (Σ_m W_mm) d on the soil particles (collective; see _setup_flux_images)."""
+        p = self.p
+        dv = p.global_vector(d)
+        rho = p.global_vector()
+        if self.ops.laplacian_only:
+            self.ops.W[self.ops.components[0]].mult(dv, rho)
+        else:
+            tmp = p.global_vector()
+            rho.zeroEntries()
+            for m in range(p.dim):
+                self.ops.W[(m, m)].mult(dv, tmp)
+                rho.axpy(1.0, tmp)
+        r = 2.0 * rho.getArray(readonly=True).copy()
+        r[self.mirror] = 0.0
+        return r
+
+    def _image_exchange(self, st: State, held: np.ndarray) -> np.ndarray:
+        r"""Water each image in ``held`` sends into the soil particles per unit time (owned
+        images; collective): :math:`e_g = \sum_{i\,\text{soil}} V_i W_{ig} \bar k_{ig}
+        (H_g - H_i)` in the arithmetic-mean split of eq. (57), from transposed products."""
+        p = self.p
+        vs = np.where(self.mirror, 0.0, p.volume)
+        e = np.zeros(p.n_local)
+        v = [p.global_vector() for _ in range(2)]
+        for c in self.ops.components:
+            fac = 1.0 if c[0] == c[1] else 2.0
+            kc = st.kr * self.ksat[:, c[0], c[1]]
+            W = self.ops.W[c]
+            cols = []
+            for w in (vs, vs * st.H, vs * kc, vs * kc * st.H):
+                v[0].getArray()[:] = w
+                W.multTranspose(v[0], v[1])
+                cols.append(v[1].getArray(readonly=True).copy())
+            a, b, cc, dd = cols
+            e += 0.5 * fac * (kc * st.H * a - kc * b + st.H * cc - dd)
+        return np.where(held, e, 0.0)
+
+    def update_surface(self, t: float, h: np.ndarray, *, release: bool = True) -> int:
+        r"""Switch the flux faces on reflected copies between flux and limit (collective);
+        returns the number of images that changed (the same on every rank).
+
+        The test is the one HYDRUS makes at its surface node, posed at the face: with the
+        face held at the limit (its images reflected heads of h_max for rain, h_min for
+        evaporation) the soil would exchange e through it; the face is held when that is
+        less than the prescribed flux can be: :math:`e < q a` for rain (ponding: the soil
+        cannot take q), :math:`e > q a` for evaporation (the soil cannot give |q|), with a
+        the face's share; otherwise the flux acts. The same soil state always gives the same
+        answer (no chatter between the two). In 1D the face switches as a whole (sums over
+        its images on every rank), in 2D image by image. ``release=False`` keeps held
+        images held (the implicit sweeps' hysteresis)."""
+        if not self.has_surface:
+            return 0
+        p, comm = self.p, self.comm
+        pos = np.full(p.n_local, -1)
+        pos[self.mirror] = np.arange(int(self.mirror.sum()))
+        self._g.getArray()[:] = h + self.gravity_z
+        self._mirror_scatter.scatter(self._g, self._mirror_buf)
+        Hk = self._mirror_buf.getArray(readonly=True).copy()
+        gzf_all = self._face_all[:, -1] if self.scene.gravity else np.zeros(len(Hk))
+        changed = 0
+        for bname, cond, idx in self.bc:
+            f = self._fimg.get(bname)
+            if f is None or not (cond.ponding or cond.h_min is not None):
+                continue
+            img = f["img"]
+            q = self._q(bname, cond, t)
+            lim = (cond.h_max if (cond.ponding and q > 0) else
+                   cond.h_min if (cond.h_min is not None and q < 0) else None)
+            held = self.face_held[img]
+            if comm.allreduce(int(lim is not None)):  # the same on every rank (q is global)
+                # the exchange with the face at the limit, from this soil state
+                j = pos[img]
+                trial = h.copy()
+                trial[img] = 2.0 * (lim + gzf_all[j]) - Hk[j] - self.gravity_z[img]
+                keep = self.face_held[img].copy()
+                self.face_held[img] = True  # so that _mirror leaves the trial images alone
+                st = self.state(trial)
+                self._mirror(st, self._H)
+                e = self._image_exchange(st, self.face_held & np.isin(
+                    np.arange(p.n_local), img))[img]
+                self.face_held[img] = keep
+                a = f["share"]
+                if p.dim == 1:
+                    sums = comm.allreduce(np.array([float(e.sum()), float(a.sum())]))
+                    e, a = np.full(len(img), sums[0]), np.full(len(img), sums[1])
+                hold = (e < q * a) if q > 0 else (e > q * a)
+            else:
+                hold = np.zeros(len(img), bool)
+            new = hold if release else (hold | held)
+            changed += int((new != held).sum())
+            self.face_held[img] = new
+            self.face_value[img] = np.where(new, lim if lim is not None else 0.0, 0.0)
+        n = comm.allreduce(changed)
+        if n:
+            for bname in self._fimg:
+                self._surface_held[bname] = comm.allreduce(
+                    int(self.face_held[self._fimg[bname]["img"]].sum()))
+                self._refresh_source(bname)
+        return n
+
+    def _refresh_source(self, bname: str):
+        """The flux source of a face with some images held: only the free images spread q
+        (collective; called when the held set changed)."""
+        f = self._fimg[bname]
+        if self._surface_held[bname] == 0:
+            f["src"] = self.flux_src[bname]
+            return
+        d = f["d"].copy()
+        d[self.face_held] = 0.0
+        f["src"] = self._spread(d) * f["c"]
+
+    def surface_snapshot(self) -> tuple:
+        """The held flux-face images and their values (to restore after a failed step)."""
+        return self.face_held.copy(), self.face_value.copy()
+
+    def surface_restore(self, snap: tuple):
+        """Restore :meth:`surface_snapshot` (collective when the scene has switching faces)."""
+        if not self.has_surface:
+            return
+        self.face_held[:], self.face_value[:] = snap
+        for bname in self._fimg:
+            self._surface_held[bname] = self.comm.allreduce(
+                int(self.face_held[self._fimg[bname]["img"]].sum()))
+            self._refresh_source(bname)
+
+    def surface_state(self) -> dict:
+        """Per switching flux face: held images and their count (global; for summaries)."""
+        out = {}
+        for bname, cond, _idx in self.bc:
+            f = self._fimg.get(bname)
+            if f is None or not (cond.ponding or cond.h_min is not None):
+                continue
+            img = f["img"]
+            held = self.face_held[img]
+            vals = self.face_value[img][held]
+            n = self.comm.allreduce(np.array([int(held.sum()), len(img),
+                                              int((vals >= cond.h_max).sum())], np.int64))
+            state = ("flux" if n[0] == 0 else
+                     ("ponded" if n[2] == n[0] else "drying limit") if n[0] == n[1] else
+                     "partly held")
+            out[bname] = {"state": state, "held_images": int(n[0]), "images": int(n[1])}
+        return out
+
+    def surface_rejected_rate(self, st: State, t: float) -> float:
+        """See :meth:`surface_rates` (the first of its two numbers)."""
+        return self.surface_rates(st, t)[0]
+
+    def surface_rates(self, st: State, t: float) -> tuple[float, float]:
+        r"""The part of the prescribed flux the held faces do not pass (collective): Σ over
+        held images of :math:`q a_g - e_g` (> 0: rain that runs off; < 0: evaporation the
+        soil cannot supply). Booked as ``runoff`` (prescribed minus actual flux). Also the
+        water the held images send in, Σ e_g (part of Σ V div: not a scheme source)."""
+        if not self.has_surface:
+            return 0.0, 0.0
+        if not self.comm.allreduce(int(self.face_held.any())):
+            return 0.0, 0.0
+        self._mirror(st, self._H)
+        e = self._image_exchange(st, self.face_held)
+        local = np.zeros(2)
+        for bname, cond, _idx in self.bc:
+            f = self._fimg.get(bname)
+            if f is None:
+                continue
+            held = self.face_held[f["img"]]
+            q = self._q(bname, cond, t)
+            ein = float(e[f["img"]][held].sum())
+            local += [float((q * f["share"] * held).sum()) - ein, ein]
+        tot = self.comm.allreduce(local)
+        return float(tot[0]), float(tot[1])
+
+    def odd_heads(self, t: float, h: np.ndarray) -> np.ndarray:
+        """The heads of the odd images (:attr:`odd`, index order) for the soil heads in ``h``
+        (collective when the scene may have any; see :meth:`_setup_reflected`)."""
+        if not self.has_odd:
             return np.zeros(0)
         self._g.getArray()[:] = h + self.gravity_z
         self._mirror_scatter.scatter(self._g, self._mirror_buf)
-        Hk = self._mirror_buf.getArray(readonly=True)[self._reflect_sel]
-        g = np.flatnonzero(self.reflect)
-        xf = self._reflect_face
+        odd = self.odd
+        sel = odd[self.mirror]
+        Hk = self._mirror_buf.getArray(readonly=True)[sel]
+        g = np.flatnonzero(odd)
+        xf = self._face_all[sel]
         gzf = xf[:, -1] if self.scene.gravity else np.zeros(len(g))
         Hf = np.zeros(len(g))
         pos = np.full(self.p.n_local, -1)
@@ -350,7 +555,13 @@ ho_j ,
                 j = pos[idx[self.reflect[idx]]]
                 if len(j):
                     Hf[j] = cond.value(t, gzf[j], xf[j]) + gzf[j]
+        j = pos[self.face_held]
+        Hf[j] = self.face_value[self.face_held] + gzf[j]
         return 2.0 * Hf - Hk - self.gravity_z[g]
+
+    def reflected_heads(self, t: float, h: np.ndarray) -> np.ndarray:
+        """Alias of :meth:`odd_heads` (the reflected prescribed heads and held faces)."""
+        return self.odd_heads(t, h)
 
     def _check_boundaries(self) -> None:
         """Collective checks of the boundaries on the distributed particles: each selects
@@ -526,16 +737,14 @@ ho_j ,
             return
         Hvec.getArray()[:] = st.H
         self._mirror_scatter.scatter(Hvec, self._mirror_buf)
-        Hm = self._mirror_buf.getArray(readonly=True).copy()
+        Hm = self._mirror_buf.getArray(readonly=True) + self._shift_m  # drain: h_m = h_k
         tmp = self._g
         tmp.getArray()[:] = st.kr
         self._mirror_scatter.scatter(tmp, self._mirror_buf)
-        copy = ~self._reflect_sel if self.has_reflect else slice(None)
-        Hc = Hm[copy]
-        if self._drain_sel is not None:  # free drainage: h_m = h_k, H_m = H_k - z_k + z_m
-            Hc[self._drain_sel] += self._drain_shift
-        st.H[self.mirror_copy] = Hc
-        st.kr[self.mirror_copy] = self._mirror_buf.getArray(readonly=True)[copy]
+        mc = self.mirror_copy
+        copy = mc[self.mirror]
+        st.H[mc] = Hm[copy]
+        st.kr[mc] = self._mirror_buf.getArray(readonly=True)[copy]
 
     def divergence(self, st: State, out: PETSc.Vec) -> PETSc.Vec:
         """∇·(k∇H) (eq. 57/72) of a state, per owned particle (water per volume per time).
@@ -555,8 +764,8 @@ ho_j ,
         src = np.zeros(self.p.n_local)
         for bname, cond, idx in self.bc:
             if isinstance(cond, Flux):
-                if bname in self.flux_src:  # on reflected copies: spread by the operator
-                    src += self._q(bname, cond, t) * self.flux_src[bname]
+                if bname in self._fimg:  # on reflected copies: spread by the operator
+                    src += self._q(bname, cond, t) * self._fimg[bname]["src"]
                 else:
                     src[idx] += self._q(bname, cond, t) * self.flux_area[idx] / self.p.volume[idx]
         return src
@@ -634,8 +843,8 @@ ho_j ,
                 own = idx[~self.reflect[idx]]
                 # H -> h = H - z with gravity, h = H without (gravity_z is then 0)
                 h[own] = cond.value(t, self.gravity_z[own], self.p.x[own])
-        if self.has_reflect:
-            h[self.reflect] = self.reflected_heads(t, h)
+        if self.has_odd:
+            h[self.odd] = self.odd_heads(t, h)
 
     def sync_mirrors(self, h: np.ndarray):
         """Give the eq. (74) mirror particles (``mirror_copy``) the total head of their soil
@@ -646,12 +855,9 @@ ho_j ,
             return
         self._g.getArray()[:] = h + self.gravity_z
         self._mirror_scatter.scatter(self._g, self._mirror_buf)
-        Hm = self._mirror_buf.getArray(readonly=True)
-        copy = ~self._reflect_sel if self.has_reflect else slice(None)
-        Hc = Hm[copy].copy()
-        if self._drain_sel is not None:
-            Hc[self._drain_sel] += self._drain_shift
-        h[self.mirror_copy] = Hc - self.gravity_z[self.mirror_copy]
+        Hm = self._mirror_buf.getArray(readonly=True) + self._shift_m
+        mc = self.mirror_copy
+        h[mc] = Hm[mc[self.mirror]] - self.gravity_z[mc]
 
     def limits(self) -> list:
         """The (index, upper bound function, balance key) of every switching boundary."""
@@ -662,9 +868,9 @@ ho_j ,
                             "seepage_out"))
             elif isinstance(cond, Spring):
                 out.append((idx, lambda t, i=idx, c=cond: c.H_max - self.z[i], "spring_out"))
-            elif isinstance(cond, Flux) and cond.ponding:
-                i = self.face_cells.get(bname, idx)  # reflected copies: the face's cells
-                out.append((i, lambda t, i=i, c=cond: np.full(len(i), c.h_max), "runoff"))
+            elif isinstance(cond, Flux) and cond.ponding and bname not in self._fimg:
+                # (a flux on reflected copies switches at the face itself: update_surface)
+                out.append((idx, lambda t, i=idx, c=cond: np.full(len(i), c.h_max), "runoff"))
         return out
 
     def apply_limits(self, t: float, h: np.ndarray, balance: dict):
@@ -692,9 +898,8 @@ ho_j ,
             for k, v in zip(keys, totals):
                 balance[k] += float(v)
         for bname, cond, idx in self.bc:
-            if isinstance(cond, Flux) and cond.h_min is not None:
-                i = self.face_cells.get(bname, idx)
-                h[i] = np.maximum(h[i], cond.h_min)
+            if isinstance(cond, Flux) and cond.h_min is not None and bname not in self._fimg:
+                h[idx] = np.maximum(h[idx], cond.h_min)
 
     def _water_at(self, idx: np.ndarray, h: np.ndarray) -> np.ndarray:
         """Water per volume s(h) at the particles ``idx`` only."""

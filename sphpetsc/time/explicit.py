@@ -87,9 +87,9 @@ class ExplicitSolver:
         with _EV_RATE:
             pb = self.pb
             h = hvec.getArray(readonly=True)
-            if pb.has_reflect:  # reflected heads follow the soil heads of this stage
+            if pb.has_odd:  # reflected heads follow the soil heads of this stage
                 h = h.copy()
-                h[pb.reflect] = pb.reflected_heads(t, h)
+                h[pb.odd] = pb.odd_heads(t, h)
             st = pb.state(h)
             div = pb.divergence(st, out)
             d = div.getArray()
@@ -145,6 +145,9 @@ class ExplicitSolver:
             next_out0 = int(s["next_out"])
             if pb.retention is not None:
                 pb.retention.evaluations = int(s["retention_evaluations"])
+            if "face_held" in point.arrays:
+                pb.surface_restore((point.arrays["face_held"].astype(bool),
+                                    np.array(point.arrays["face_value"], dtype=float)))
         rec = RunRecorder(pb, outdir, h, overwrite=overwrite, resume=point, run_info=info)
         announce(comm, pb, rec, point)
         progress = Progress(comm, t_start=t0, t_end=t_end, time_unit=sc.time_unit,
@@ -179,13 +182,16 @@ class ExplicitSolver:
                 if self._step_exchange is None:  # a PETSc TS type: book at the end rate
                     self.rate(t, u, self._tmp)
                     self.book_step(t)
-                fin, bin_, through = self._step_exchange
+                fin, bin_, through, rejected = self._step_exchange
                 rec.balance["flux_in"] += fin * dt
                 rec.balance["boundary_in"] += bin_ * dt
+                rec.balance["runoff"] += rejected * dt
                 rec.boundary_through += through * dt
                 self._step_exchange = None
                 pb.fixed_values(t, hh)
                 pb.apply_limits(t, hh, rec.balance)
+                if pb.update_surface(t, hh):  # a flux face switched: its images now
+                    pb.fixed_values(t, hh)
             state["t_prev"] = state["t"] = t
             pb.check_finite(hh, step, t)
             state["steps"] = step
@@ -227,6 +233,7 @@ class ExplicitSolver:
             "surface_weights": pb.surface_weights, "cfl": self.cfl, "wall_time": wall,
             "steps": state["steps"], "rejected_steps": 0, "t_final": state["t"],
             "active_effects": pb.effects,
+            **({"surface": pb.surface_state()} if pb.has_surface else {}),
             "retention_evaluations": pb.retention.evaluations if pb.retention else 0,
             "partition": self.p.summary(),
         }
@@ -254,7 +261,8 @@ class ExplicitSolver:
         return ({"kind": "explicit", "t": t, "steps": step, "wall_time": wall,
                  "next_out": next_out,
                  "retention_evaluations": pb.retention.evaluations if pb.retention else 0},
-                {})
+                {"face_held": pb.face_held.astype(np.int8), "face_value": pb.face_value}
+                if pb.has_surface else {})
 
     def _warn_if_slow(self, t: float, t_end: float, dt: float) -> bool:
         """Suggest the implicit integrator when eq. (66) makes the run very long."""
@@ -272,7 +280,8 @@ class ExplicitSolver:
         """Boundary exchange rates of the step starting at t (leap-frog: from its rate)."""
         self._step_exchange = (self.pb.boundary_inflow_rate(t),
                                self.pb.fixed_exchange_rate(self._last_state),
-                               self.pb.last_exchange_gross)
+                               self.pb.last_exchange_gross,
+                               self.pb.surface_rejected_rate(self._last_state, t))
 
 
 class _LeapFrog:

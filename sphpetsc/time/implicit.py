@@ -297,7 +297,7 @@ class ImplicitSolver:
             # prescribed heads, active switching boundaries, mirrors: algebraic rows
             hb = h.copy()
             pb.fixed_values(self.t_new, hb)  # reflected heads: 2 H_b - H_k of this iterate
-            fixed = (pb.fixed & ~pb.mirror) | pb.reflect
+            fixed = (pb.fixed & ~pb.mirror) | pb.odd  # reflected heads, held flux faces
             r[fixed] = h[fixed] - hb[fixed]
             a = self.active
             r[a] = h[a] - self.active_value[a]
@@ -313,7 +313,8 @@ class ImplicitSolver:
         if pb.retention is None:
             # k and C~ do not depend on h: the matrix changes only with dt and the active set
             key = (self.dt * self.theta, self.comm.allreduce(int(np.flatnonzero(self.active).sum())),
-                   self.comm.allreduce(int(self.active.sum())))
+                   self.comm.allreduce(int(self.active.sum())),
+                   self.comm.allreduce(int(np.flatnonzero(pb.face_held).sum())))
             if key == getattr(self, "_jac_key", None):
                 return True
             self._jac_key = key
@@ -396,7 +397,7 @@ class ImplicitSolver:
         if pb.has_mirror:  # global: P.assemble() is collective, even with no local mirror
             # d(H_v - H_k)/dh_k = -1 (H_k = h_k + z_k); a reflected head's row
             # h_v - (2 H_b - H_k - z_v) has +1; the link is in the pattern
-            sign = np.where(pb.reflect[pb.mirror], 1.0, -1.0)
+            sign = np.where(pb.odd[pb.mirror], 1.0, -1.0)
             for v, k, sg in zip(p.rows[pb.mirror], pb.mirror_link_rows, sign):
                 P.setValue(int(v), int(k), float(sg), addv=PETSc.InsertMode.INSERT_VALUES)
             P.assemble()
@@ -524,10 +525,13 @@ class ImplicitSolver:
         # water entering through prescribed-head particles = what their free residual says
         # they would have to lose: -sum V (div)  (their storage is not counted)
         exchange = pb.fixed_exchange_rate(self._last_state)
+        through = pb.last_exchange_gross
+        rejected, surface_in = pb.surface_rates(self._last_state, self.t_new)
         moving = ~pb.fixed
-        scheme = comm.allreduce(float((V[moving] * self._last_div[moving]).sum())) - exchange
+        scheme = (comm.allreduce(float((V[moving] * self._last_div[moving]).sum())) - exchange
+                  - surface_in)
         return {"exchange": exchange, "flux": pb.boundary_inflow_rate(self.t_new),
-                "scheme": scheme, "through": pb.last_exchange_gross}
+                "scheme": scheme, "through": through, "rejected": rejected}
 
     # ---- one step with the active set ---------------------------------------------------------
     def _solve_step(self, h0: np.ndarray) -> tuple[bool, int, int, str]:
@@ -540,6 +544,7 @@ class ImplicitSolver:
         # warm start: the active set of the last accepted step (reset after a failure)
         if self._reset_active:
             self.active[:] = False
+            pb.surface_restore(self._surface_accepted)  # the last accepted step's faces
         self._f_prev_sweep = np.inf
         saved = None  # (x, active, active_value) of the last solved sweep, before its set change
         #: the most SNES iterations of one sweep: the step-size control's measure of how
@@ -566,7 +571,8 @@ class ImplicitSolver:
                 return False, total_its, total_lin, "non-finite"
             changed = 0
             r_free = self._free_residual(h)
-            saved = (h.copy(), self.active.copy(), self.active_value.copy())
+            saved = (h.copy(), self.active.copy(), self.active_value.copy(),
+                     pb.surface_snapshot())
             for idx, upper, _key in limits:
                 lim = upper(self.t_new)
                 over = (~self.active[idx]) & (h[idx] > lim + 1e-12)
@@ -578,7 +584,10 @@ class ImplicitSolver:
                 self.active_value[idx[over]] = lim[over]
                 self.active[idx[release]] = False
                 changed += int(over.sum() + release.sum())
-            if not self.comm.allreduce(changed):
+            # flux faces on reflected copies: flux <-> limit (global count; collective)
+            changed_faces = pb.update_surface(self.t_new, h,
+                                              release=sweep < self.active_its // 2)
+            if not self.comm.allreduce(changed) and not changed_faces:
                 return True, total_its, total_lin, reason_name(PETSc.SNES.ConvergedReason,
                                                                reason)
         # the last sweep changed the set after its solve: that solution belongs to the set
@@ -587,10 +596,11 @@ class ImplicitSolver:
         return True, total_its, total_lin, "active-set-not-settled"
 
     def _restore(self, saved):
-        x_prev, active, value = saved
+        x_prev, active, value, faces = saved
         self._x.getArray()[:] = x_prev
         self.active[:] = active
         self.active_value[:] = value
+        self.pb.surface_restore(faces)
         self._free_residual(x_prev)  # _last_state/_last_div of the kept solution
 
     # ---- run ----------------------------------------------------------------------------------
@@ -611,7 +621,8 @@ class ImplicitSolver:
                                             run_info=info)
         n = self.p.n_local
         self._old_rate = np.zeros(n)
-        old = {"exchange": 0.0, "flux": 0.0, "scheme": 0.0, "through": 0.0}
+        old = {"exchange": 0.0, "flux": 0.0, "scheme": 0.0, "through": 0.0, "rejected": 0.0}
+        self._surface_accepted = pb.surface_snapshot()
         if point is None:
             h = pb.initial_head()
             h[pb.mirror] = 0.0
@@ -634,9 +645,13 @@ class ImplicitSolver:
         else:
             h = np.array(point.arrays["h"], dtype=float)
             c = dict(point.state["solver"])
-            old = {"through": 0.0, **dict(c["old"])}
+            old = {"through": 0.0, "rejected": 0.0, **dict(c["old"])}
             self.active[:] = point.arrays["active"].astype(bool)
             self.active_value[:] = point.arrays["active_value"]
+            if "face_held" in point.arrays:
+                pb.surface_restore((point.arrays["face_held"].astype(bool),
+                                    np.array(point.arrays["face_value"], dtype=float)))
+            self._surface_accepted = pb.surface_snapshot()
             if "old_rate" in point.arrays:
                 self._old_rate = np.array(point.arrays["old_rate"], dtype=float)
         self._reset_active = bool(c["reset_active"])
@@ -650,7 +665,8 @@ class ImplicitSolver:
         next_out, wall_before = int(c["next_out"]), float(c["wall_time"])
 
         def checkpoint(next_dt: float, wall: float, n_out: int) -> tuple[dict, dict]:
-            arrays = {"active": self.active.astype(np.int8), "active_value": self.active_value}
+            arrays = {"active": self.active.astype(np.int8), "active_value": self.active_value,
+                      "face_held": pb.face_held.astype(np.int8), "face_value": pb.face_value}
             if self.theta < 1.0:
                 arrays["old_rate"] = self._old_rate
             return ({"kind": "implicit", "t": t, "dt": next_dt, "steps": steps,
@@ -704,6 +720,7 @@ class ImplicitSolver:
             "nonlinear_iterations": nonlinear, "linear_iterations": linear,
             "last_snes_reason": last_reason,
             "active_effects": pb.effects, "partition": self.p.summary(),
+            **({"surface": pb.surface_state()} if pb.has_surface else {}),
         }
         self.h_final = h
         self.summary = summary
@@ -748,6 +765,7 @@ class ImplicitSolver:
                     scale = min(self.cut, 0.8 * self.dh_max / dh)
             if ok:
                 self._reset_active = False
+                self._surface_accepted = pb.surface_snapshot()
                 break
             self._reset_active = True
             rejected += 1
@@ -771,6 +789,7 @@ class ImplicitSolver:
             rec.balance[key] += (th * new[name] + (1 - th) * old[name]) * dt
         rec.scheme_source += (th * new["scheme"] + (1 - th) * old["scheme"]) * dt
         rec.boundary_through += (th * new["through"] + (1 - th) * old["through"]) * dt
+        rec.balance["runoff"] += (th * new["rejected"] + (1 - th) * old["rejected"]) * dt
         for idx, _upper, key in pb.limits():
             act = idx[self.active[idx]]
             # a held particle stores what its free equation allows; the rest leaves
