@@ -26,6 +26,7 @@ import ast
 import importlib.util
 import inspect
 import logging
+import shlex
 import sys
 from pathlib import Path
 
@@ -224,8 +225,19 @@ def main(argv: list[str] | None = None) -> int:
             PETSc.COMM_WORLD.tompi4py().Abort(1)
         raise
     if summary.get("status") == "interrupted":
+        # the case parameters as given (a restart must be the same case), without -o and
+        # --overwrite (the restart writes into the run's own directory)
+        given, skip = [], False
+        for a in ours:
+            if skip:
+                skip = False
+            elif a in ("-o", "--output"):
+                skip = True
+            elif a != "--overwrite" and not a.startswith(("-o=", "--output=")):
+                given.append(shlex.quote(a))
         _say(f"interrupted at t = {summary.get('t_final'):g} {summary.get('time_unit', '')}; "
-             f"continue with: python -m sphpetsc {case_path} -seepage_restart "
+             f"continue with: python -m sphpetsc {case_path} "
+             f"{' '.join(given) + ' ' if given else ''}-seepage_restart "
              f"{summary.get('output_directory')}", rank=rank, code=0)
         return EXIT_CODES["interrupted"]
     return EXIT_CODES["completed"]

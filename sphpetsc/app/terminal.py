@@ -107,6 +107,10 @@ def print_summary(comm, summary: dict) -> None:
         verdict = "steady" if rate < 1e-4 else "still changing"
         lines.append(f"  steady state storage change {rate:.1e} of the through-flow over the "
                      f"last output interval: {verdict}")
+    for face, st in (s.get("surface") or {}).items():
+        ev = [e for e in s.get("surface_events", []) if e[1] == face]
+        since = f" since t = {ev[-1][0]:.4g} {s.get('time_unit', '')}" if ev else ""
+        lines.append(f"  surface      {face}: {st['state']}{since} ({len(ev)} switch(es))")
     mem = s.get("peak_memory_mib")
     if mem:
         n = s.get("n_particles") or s.get("partition", {}).get("particles") or 0

@@ -299,6 +299,8 @@ class SeepageProblem:
         #: some flux on reflected copies can switch to a limit: a global fact
         self.has_surface = any(c.ponding or c.h_min is not None for _, c, _ in todo)
         self._surface_held = {}  # condition -> global number of held images
+        #: (t, face, state) whenever a switching face changed state (same on every rank)
+        self.surface_events = []
         if not todo:
             return
         xl = self._xl
@@ -463,6 +465,19 @@ class SeepageProblem:
                     int(self.face_held[self._fimg[bname]["img"]].sum()))
                 self._refresh_source(bname)
         return n
+
+    def record_surface(self, t: float):
+        """Append (t, face, state) to ``surface_events`` for each face whose state changed
+        since the last call (collective; called after accepted steps)."""
+        if not self.has_surface:
+            return
+        now = self.surface_state()
+        last = getattr(self, "_surface_last", None) or {
+            b: {"state": "flux"} for b in now}
+        for b, st in now.items():
+            if st["state"] != last.get(b, {}).get("state"):
+                self.surface_events.append([float(t), b, st["state"]])
+        self._surface_last = now
 
     def _refresh_source(self, bname: str):
         """The flux source of a face with some images held: only the free images spread q

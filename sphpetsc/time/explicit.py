@@ -192,6 +192,7 @@ class ExplicitSolver:
                 pb.apply_limits(t, hh, rec.balance)
                 if pb.update_surface(t, hh):  # a flux face switched: its images now
                     pb.fixed_values(t, hh)
+                    pb.record_surface(t)
             state["t_prev"] = state["t"] = t
             pb.check_finite(hh, step, t)
             state["steps"] = step
@@ -233,7 +234,8 @@ class ExplicitSolver:
             "surface_weights": pb.surface_weights, "cfl": self.cfl, "wall_time": wall,
             "steps": state["steps"], "rejected_steps": 0, "t_final": state["t"],
             "active_effects": pb.effects,
-            **({"surface": pb.surface_state()} if pb.has_surface else {}),
+            **({"surface": pb.surface_state(), "surface_events": pb.surface_events}
+               if pb.has_surface else {}),
             "retention_evaluations": pb.retention.evaluations if pb.retention else 0,
             "partition": self.p.summary(),
         }

@@ -720,7 +720,8 @@ class ImplicitSolver:
             "nonlinear_iterations": nonlinear, "linear_iterations": linear,
             "last_snes_reason": last_reason,
             "active_effects": pb.effects, "partition": self.p.summary(),
-            **({"surface": pb.surface_state()} if pb.has_surface else {}),
+            **({"surface": pb.surface_state(), "surface_events": pb.surface_events}
+               if pb.has_surface else {}),
         }
         self.h_final = h
         self.summary = summary
@@ -766,6 +767,7 @@ class ImplicitSolver:
             if ok:
                 self._reset_active = False
                 self._surface_accepted = pb.surface_snapshot()
+                pb.record_surface(self.t_new)
                 break
             self._reset_active = True
             rejected += 1
