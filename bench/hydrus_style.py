@@ -132,12 +132,18 @@ def orders(rows, key):
 
 
 def startup() -> dict:
-    """Import and start-up costs (median of 3): python + petsc4py, + sphpetsc."""
+    """Import and start-up costs (median of 3): python + petsc4py, + sphpetsc, in the
+    environment ``python -m sphpetsc`` gives a single process (its Open MPI singleton
+    defaults, sphpetsc/__main__.py)."""
+    from sphpetsc.__main__ import SINGLETON_MCA
+
+    env = dict(ENV, **SINGLETON_MCA)
+
     def t(code):
         w = []
         for _ in range(3):
             t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-c", code], check=True, env=ENV)
+            subprocess.run([sys.executable, "-c", code], check=True, env=env)
             w.append(time.perf_counter() - t0)
         return float(np.median(w))
     return {"python": t("pass"),
@@ -149,7 +155,16 @@ def startup() -> dict:
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--startup-only", action="store_true",
+                    help="re-measure the start-up only; the runs come from "
+                         "out/bench_hydrus_style.json")
     a = ap.parse_args()
+    if a.startup_only:
+        res = json.loads((ROOT / "out" / "bench_hydrus_style.json").read_text())
+        res["startup"] = startup()
+        (ROOT / "out" / "bench_hydrus_style.json").write_text(json.dumps(res, indent=1))
+        write_doc(res)
+        return
     dxs = [0.1, 0.05, 0.025] if a.quick else [0.1, 0.05, 0.025, 0.0125, 0.00625]
     ladder_dt = [0.2, 0.05, 0.0125]
     res = {"startup": startup(), "columns": {}}
@@ -195,15 +210,23 @@ def write_doc(res):
              "faces through reflected images (docs/boundaries.md), implicit Newton. Each run "
              "is one process: *wall* includes the interpreter, imports, set-up and output; "
              "*run* is the time stepping alone.", "",
-             f"Start-up on this machine (median of 3): python {su['python']:.2f} s, "
-             f"+ petsc4py {su['petsc4py']:.2f} s, + sphpetsc imports {su['sphpetsc']:.2f} s.",
+             f"Start-up on this machine (median of 3, a process as `python -m sphpetsc` "
+             f"starts one): python alone {su['python']:.2f} s; python + petsc4py (MPI_Init "
+             f"and PETSc) {su['petsc4py']:.2f} s; + the sphpetsc imports "
+             f"{su['sphpetsc']:.2f} s. The rest of *wall − run* is the case's set-up "
+             "(particles, operators, solver) and writing the output.",
              ""]
     for name, c in res["columns"].items():
         title = {"infiltration": "3 m column over a water table, q = 0.1 m/day "
                                  "(cases/column_vg.py), to 8 days",
                  "dry_ponded": "dry soil (h = −10 m) under a ponded surface, free drainage "
                                "(cases/column_ponded_dry.py), to 0.2 day"}[name]
-        lines += [f"## {title}", "",
+        note = ("" if name == "infiltration" else
+                "The front is a near-shock (h jumps from −10 m to −0.3 m within a few mm), so "
+                "max |dh| measures where the shock is, not how accurate the profile is: it "
+                "stays near the jump, 8–9 m, at every spacing; the front position is the "
+                "measure here.")
+        lines += [f"## {title}", "", *([note, ""] if note else []),
                   f"Reference: {c['reference_wall']:.1f} s, balance "
                   f"{c['reference_balance']:.1e}.", "",
                   "### Convergence in dx (Crank–Nicolson, dt_max ∝ dx)", "",

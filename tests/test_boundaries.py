@@ -75,13 +75,15 @@ def test_reflected_heads_reproduce_a_linear_head_exactly(integrator):
     assert sim.pb.reflect.sum() == 6 and not sim.pb.counted[n:].any()
 
 
-def test_reflected_heads_accept_only_a_prescribed_head():
+def test_reflected_copies_refuse_a_spring():
+    """Images carry a prescribed head, a flux, free drainage or a seepage face (each acts
+    at the face); a spring on them is refused, naming the mirror particles."""
     from sphpetsc.errors import InputError
-    from sphpetsc.scene import SeepageFace
+    from sphpetsc.scene import Spring
 
     sc, _ = reflected_column()
     sc.conditions = [c for c in sc.conditions if c[0] != "top"]
-    sc.add_condition("top", SeepageFace())
+    sc.add_condition("top", Spring(H_max=0.5))
     with pytest.raises(InputError, match="mirror"):
         ImplicitSolver(sc, method="newton")
 

@@ -539,6 +539,20 @@ def test_a_collapsing_implicit_step_stops_instead_of_looping(tmp_path):
     assert load(tmp_path / "o").status == "failed"
 
 
-def test_untaggable_spacing_is_a_one_line_refusal(tmp_path):
-    p = cli([MUSKAT, "--dx", "0.035", "-o", tmp_path / "o"])
-    assert p.returncode == 2 and "Traceback" not in p.stderr and "selects no particles" in p.stderr
+@pytest.mark.parametrize("dx", [0.03, 0.035])
+def test_any_spacing_tags_every_face(dx):
+    """Issue 11: a spacing that does not divide the dam (H1 = 3.22 m) used to leave the top
+    row 0.025 m below the crest, outside the tag width, and the case was refused ("no
+    particle on crest"); the lattice now fits the rectangle, so every face is tagged and
+    the cells tile the dam."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("muskat_case", MUSKAT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    pset = mod.muskat_particles("lattice", dx=dx)
+    masks = mod.muskat_boundaries(pset, 0.48)
+    assert all(m.any() for m in masks.values()), {k: int(m.sum()) for k, m in masks.items()}
+    assert abs(pset.volumes.sum() - mod.LENGTH * mod.H1) < 1e-9
+    z = pset.points[:, 1]
+    assert abs(z.max() + 0.5 * np.sqrt(pset.volumes[0]) - mod.H1) < 0.01 * dx

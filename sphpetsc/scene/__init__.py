@@ -9,8 +9,8 @@ from .conditions import (BOUNDARY_CONDITIONS, Flux, FreeDrainage, PrescribedHead
 from .generated import DomainScene, Lattice, MultiRes, Voronoi
 from .initial import constant, equilibrium, hydrostatic_below
 from .scene import Scene
-from .selectors import above, below, everywhere, on, region, where
+from .selectors import above, below, everywhere, images, on, region, where
 
 __all__ = ["Scene", "DomainScene", "Lattice", "Voronoi", "MultiRes", "PrescribedHead", "Flux",
            "SeepageFace", "Spring", "FreeDrainage", "column", "BOUNDARY_CONDITIONS", "equilibrium", "hydrostatic_below",
-           "constant", "on", "region", "below", "above", "where", "everywhere"]
+           "constant", "on", "images", "region", "below", "above", "where", "everywhere"]

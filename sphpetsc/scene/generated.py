@@ -220,6 +220,9 @@ class DomainScene:
                                      f"segments: {', '.join(self.domain.boundary_names)}")
                 if kind == "region" and ref not in self.domain.region_names:
                     raise InputError(f"boundary {name!r}: region({ref!r}) names no region")
+                if kind == "images" and self.layers.get(ref) != "reflected":
+                    raise InputError(f"boundary {name!r}: images({ref!r}) needs "
+                                     f"layers={{{ref!r}: 'reflected'}}")
 
     # ---- building (collective) ---------------------------------------------------------------
     def local_particles(self, comm) -> LocalParticles:
@@ -284,12 +287,14 @@ class DomainScene:
             mirror = link
         view = ParticleView(x=x, tags=tags, region=region,
                             boundary_names=tuple(dom.boundary_names),
-                            region_names=tuple(dom.region_names))
+                            region_names=tuple(dom.region_names), layer=layer_of)
         masks = {}
         real = layer_of < 0
         for name, sel in self.boundaries.items():
             if isinstance(sel, _LayerSelector):
                 masks[name] = layer_of == dom.boundary_names.index(sel.segment)
+            elif any(kind == "images" for kind, _ in sel.names()):
+                masks[name] = sel.mask(view) & ~real  # images(seg) & ...: images only
             else:
                 masks[name] = sel.mask(view) & real
         masks = _apply_precedence(masks, self.conditions, self.precedence)

@@ -225,7 +225,8 @@ class Scene:
                         f"or say which wins with Scene(precedence=({a!r}, {b!r}))")
         if self.mirror is not None:
             for b in names:
-                if with_cond[b][0] in ("prescribed_head", "flux", "free_drainage"):
+                if with_cond[b][0] in ("prescribed_head", "flux", "free_drainage",
+                                       "seepage_face"):
                     continue  # reflected heads; a flux through reflected copies
                 bad = np.flatnonzero(masks[b] & (self.mirror >= 0))
                 if bad.size:

@@ -25,7 +25,8 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["Selector", "on", "region", "below", "above", "where", "everywhere", "as_selector"]
+__all__ = ["Selector", "on", "images", "region", "below", "above", "where", "everywhere",
+           "as_selector"]
 
 
 @dataclass(frozen=True)
@@ -37,6 +38,9 @@ class ParticleView:
     region: np.ndarray
     boundary_names: tuple
     region_names: tuple
+    #: per particle, the index of the segment a reflected image belongs to (-1: a soil
+    #: particle); None where a scene has no images
+    layer: np.ndarray | None = None
 
 
 class Selector:
@@ -75,6 +79,25 @@ class _On(Selector):
 
     def __repr__(self):
         return f"on({self.segment!r})"
+
+
+@dataclass(frozen=True, eq=False)
+class _Images(Selector):
+    segment: str
+
+    def mask(self, view):
+        if self.segment not in view.boundary_names:
+            raise InputError(f"images({self.segment!r}): the domain has no boundary segment of "
+                             f"that name; segments: {', '.join(view.boundary_names) or 'none'}")
+        if view.layer is None:
+            return np.zeros(len(view.x), bool)
+        return view.layer == view.boundary_names.index(self.segment)
+
+    def names(self):
+        return {("images", self.segment)}
+
+    def __repr__(self):
+        return f"images({self.segment!r})"
 
 
 @dataclass(frozen=True, eq=False)
@@ -164,6 +187,14 @@ class _All(Selector):
 def on(segment: str) -> Selector:
     """The particles on the domain's boundary segment ``segment``."""
     return _On(segment)
+
+
+def images(segment: str) -> Selector:
+    """The reflected images across segment ``segment`` (``layers={segment: "reflected"}``):
+    combine them with geometry to give parts of a face different conditions, e.g.
+    ``images("right") & below(0.48)`` (an image of a vertical face has its soil particle's
+    elevation). Every other selector selects soil particles only."""
+    return _Images(segment)
 
 
 def region(name: str) -> Selector:

@@ -182,10 +182,11 @@ class ExplicitSolver:
                 if self._step_exchange is None:  # a PETSc TS type: book at the end rate
                     self.rate(t, u, self._tmp)
                     self.book_step(t)
-                fin, bin_, through, rejected = self._step_exchange
+                fin, bin_, through, (rejected, seeping, _) = self._step_exchange
                 rec.balance["flux_in"] += fin * dt
                 rec.balance["boundary_in"] += bin_ * dt
                 rec.balance["runoff"] += rejected * dt
+                rec.balance["seepage_out"] += seeping * dt
                 rec.boundary_through += through * dt
                 self._step_exchange = None
                 pb.fixed_values(t, hh)
@@ -283,7 +284,7 @@ class ExplicitSolver:
         self._step_exchange = (self.pb.boundary_inflow_rate(t),
                                self.pb.fixed_exchange_rate(self._last_state),
                                self.pb.last_exchange_gross,
-                               self.pb.surface_rejected_rate(self._last_state, t))
+                               self.pb.surface_rates(self._last_state, t))
 
 
 class _LeapFrog:

@@ -526,12 +526,13 @@ class ImplicitSolver:
         # they would have to lose: -sum V (div)  (their storage is not counted)
         exchange = pb.fixed_exchange_rate(self._last_state)
         through = pb.last_exchange_gross
-        rejected, surface_in = pb.surface_rates(self._last_state, self.t_new)
+        rejected, seeping, surface_in = pb.surface_rates(self._last_state, self.t_new)
         moving = ~pb.fixed
         scheme = (comm.allreduce(float((V[moving] * self._last_div[moving]).sum())) - exchange
                   - surface_in)
         return {"exchange": exchange, "flux": pb.boundary_inflow_rate(self.t_new),
-                "scheme": scheme, "through": through, "rejected": rejected}
+                "scheme": scheme, "through": through, "rejected": rejected,
+                "seeping": seeping}
 
     # ---- one step with the active set ---------------------------------------------------------
     def _solve_step(self, h0: np.ndarray) -> tuple[bool, int, int, str]:
@@ -621,7 +622,8 @@ class ImplicitSolver:
                                             run_info=info)
         n = self.p.n_local
         self._old_rate = np.zeros(n)
-        old = {"exchange": 0.0, "flux": 0.0, "scheme": 0.0, "through": 0.0, "rejected": 0.0}
+        old = {"exchange": 0.0, "flux": 0.0, "scheme": 0.0, "through": 0.0, "rejected": 0.0,
+               "seeping": 0.0}
         self._surface_accepted = pb.surface_snapshot()
         if point is None:
             h = pb.initial_head()
@@ -645,7 +647,7 @@ class ImplicitSolver:
         else:
             h = np.array(point.arrays["h"], dtype=float)
             c = dict(point.state["solver"])
-            old = {"through": 0.0, "rejected": 0.0, **dict(c["old"])}
+            old = {"through": 0.0, "rejected": 0.0, "seeping": 0.0, **dict(c["old"])}
             self.active[:] = point.arrays["active"].astype(bool)
             self.active_value[:] = point.arrays["active_value"]
             if "face_held" in point.arrays:
@@ -792,6 +794,7 @@ class ImplicitSolver:
         rec.scheme_source += (th * new["scheme"] + (1 - th) * old["scheme"]) * dt
         rec.boundary_through += (th * new["through"] + (1 - th) * old["through"]) * dt
         rec.balance["runoff"] += (th * new["rejected"] + (1 - th) * old["rejected"]) * dt
+        rec.balance["seepage_out"] += (th * new["seeping"] + (1 - th) * old["seeping"]) * dt
         for idx, _upper, key in pb.limits():
             act = idx[self.active[idx]]
             # a held particle stores what its free equation allows; the rest leaves

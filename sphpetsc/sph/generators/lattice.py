@@ -33,7 +33,10 @@ def lattice(
     Parameters
     ----------
     spacing : float
-        Lattice spacing dx.
+        Lattice spacing dx. A square lattice from the box's corner (no ``origin``) fits the
+        bounding box: the spacings in x and y are its width and height over the nearest
+        whole number of cells, so a rectangle is tiled exactly and its faces are where the
+        cells end, for any spacing.
     arrangement : {"square", "hex"}
         Square lattice (cell centres ``origin + (i + 1/2, j + 1/2) dx``, volume dx²) or a
         hexagonal lattice (rows dx·√3/2 apart, alternate rows shifted by dx/2, volume
@@ -53,18 +56,26 @@ def lattice(
     xmin, ymin, xmax, ymax = domain.bounds
     x0, y0 = (xmin, ymin) if origin is None else origin
     dy = spacing if arrangement == "square" else spacing * np.sqrt(3.0) / 2.0
-    i0, i1 = np.floor((xmin - x0) / spacing) - 1, np.ceil((xmax - x0) / spacing) + 1
+    sx = spacing
+    if arrangement == "square" and origin is None:
+        # the cells tile the bounding box for any spacing (as the per-rank lattice of a
+        # DomainScene, sphpetsc.sph.generators.parallel.lattice_local): spacing in x and in y
+        # the box's width and height over round(width / spacing), round(height / spacing)
+        sx = (xmax - xmin) / max(int(round((xmax - xmin) / spacing)), 1)
+        dy = (ymax - ymin) / max(int(round((ymax - ymin) / spacing)), 1)
+    i0, i1 = np.floor((xmin - x0) / sx) - 1, np.ceil((xmax - x0) / sx) + 1
     j0, j1 = np.floor((ymin - y0) / dy) - 1, np.ceil((ymax - y0) / dy) + 1
     ii, jj = np.meshgrid(np.arange(i0, i1), np.arange(j0, j1), indexing="xy")
     shift = 0.5 if arrangement == "square" else np.where(jj.astype(int) % 2 == 0, 0.25, 0.75)
-    pts = np.column_stack([(x0 + (ii + shift) * spacing).ravel(),
+    pts = np.column_stack([(x0 + (ii + shift) * sx).ravel(),
                            (y0 + (jj + 0.5) * dy).ravel()])
     x, y = pts.T
     pts = pts[shapely.vectorized.contains(domain.shape, x, y)]
     if len(pts) == 0:
         raise InputError(f"lattice spacing {spacing} leaves no particle inside the domain")
-    volumes = np.full(len(pts), spacing * dy)
-    h = np.full(len(pts), h_factor * spacing)
+    volumes = np.full(len(pts), sx * dy)
+    h = np.full(len(pts), h_factor * max(sx, dy) if arrangement == "square" else
+                h_factor * spacing)
     params = {"spacing": spacing, "arrangement": arrangement, "origin": [x0, y0],
               "h_factor": h_factor}
     logger.info("lattice: %d particles, dx = %g (%s)", len(pts), spacing, arrangement)

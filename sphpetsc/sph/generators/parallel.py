@@ -52,8 +52,16 @@ def _exscan(comm, n: int) -> int:
 # lattice
 # ----------------------------------------------------------------------------------------------
 def lattice_local(comm, domain: Domain, spacing: float, *, jitter: float = 0.0, seed: int = 0,
-                  h_factor: float = H_FACTOR):
-    """This rank's share of a square lattice of cell centres clipped to ``domain`` (collective).
+                  h_factor: float = H_FACTOR, fit: bool = True):
+    """This rank's share of a lattice of cell centres clipped to ``domain`` (collective).
+
+    With ``fit`` (the default) the cells tile the domain's bounding box exactly: the spacing
+    in x and in z is the box's width and height over round(width / spacing) and
+    round(height / spacing), so that a rectangle is tiled for any spacing and the faces
+    aligned with the box (bases, crests, vertical faces at its ends) are where the cells end
+    (issue 11: a spacing that does not divide the domain left the top row 0.025 m below the
+    Muskat crest). The two spacings differ by less than spacing^2 / extent; h is h_factor
+    times the larger. Without ``fit``: square cells of ``spacing`` from the box's corner.
 
     Returns (points (m, 2), volumes (m,), h (m,), gid (m,)); gids number the points inside
     the domain in lattice (C) order over all ranks.
@@ -63,16 +71,22 @@ def lattice_local(comm, domain: Domain, spacing: float, *, jitter: float = 0.0, 
     if not (spacing > 0 and math.isfinite(spacing)):
         raise InputError(f"lattice spacing must be positive and finite, got {spacing!r}")
     xmin, ymin, xmax, ymax = domain.bounds
-    nx = max(int(np.ceil((xmax - xmin) / spacing - 1e-9)), 1)
-    ny = max(int(np.ceil((ymax - ymin) / spacing - 1e-9)), 1)
+    if fit:
+        nx = max(int(round((xmax - xmin) / spacing)), 1)
+        ny = max(int(round((ymax - ymin) / spacing)), 1)
+        sx, sy = (xmax - xmin) / nx, (ymax - ymin) / ny
+    else:
+        nx = max(int(np.ceil((xmax - xmin) / spacing - 1e-9)), 1)
+        ny = max(int(np.ceil((ymax - ymin) / spacing - 1e-9)), 1)
+        sx = sy = spacing
     total = nx * ny
     a = comm.rank * total // comm.size
     b = (comm.rank + 1) * total // comm.size
     idx = np.arange(a, b, dtype=np.int64)
     i, j = idx // ny, idx % ny
-    pts = np.column_stack([xmin + (i + 0.5) * spacing, ymin + (j + 0.5) * spacing])
+    pts = np.column_stack([xmin + (i + 0.5) * sx, ymin + (j + 0.5) * sy])
     if jitter:
-        pts = pts + jitter * spacing * _hash_uniform(idx, 2, seed)
+        pts = pts + jitter * np.array([sx, sy]) * _hash_uniform(idx, 2, seed)
     inside = shapely.vectorized.contains(domain.shape, pts[:, 0], pts[:, 1])
     pts = pts[inside]
     start = _exscan(comm, len(pts))
@@ -80,7 +94,7 @@ def lattice_local(comm, domain: Domain, spacing: float, *, jitter: float = 0.0, 
     n_global = comm.allreduce(len(pts))
     if n_global == 0:
         raise InputError(f"lattice spacing {spacing} leaves no particle inside the domain")
-    return pts, np.full(len(pts), spacing * spacing), np.full(len(pts), h_factor * spacing), gid
+    return pts, np.full(len(pts), sx * sy), np.full(len(pts), h_factor * max(sx, sy)), gid
 
 
 # ----------------------------------------------------------------------------------------------
