@@ -63,6 +63,9 @@ bench:
 	$(PY) bench/validate_1d.py
 	$(PY) bench/accuracy_cost.py
 	$(PY) bench/solver_comparison.py
+	$(PY) bench/boundaries.py
+	$(PY) bench/hydrus_style.py
+	$(PY) bench/muskat_reflected.py
 
 # issue 10 (about an hour on 2 cores, up to 4e6 particles and ~14 GB): docs/scaling.md
 bench-large:
