@@ -119,8 +119,12 @@ def main():
                      f"{r['steps']} | {r['newton']} | {r['balance']:.1e} / "
                      f"{r['balance_discrete']:.1e} | {r['surface']} | {r['wall']:.1f} |")
     lines += ["", "The physical balance books the water through the prescribed heads and the "
-              "seeping images; its error (the discrete system's own balance is at round-off) "
-              "is the part of the images' exchange the booking does not see yet (open).", ""]
+              "seeping images. Its error (the discrete system's own balance is at round-off, "
+              "and the conservative scheme gives the same 2.0e-3 at dx 0.06) is water the "
+              "images create where odd and even images of one face meet (tail water and "
+              "seepage face, seeping and dry parts): there the pairs of copies no longer "
+              "cancel. It falls with dx (3.6e-3, 2.0e-3, 1.2e-3) and is booked as the "
+              "scheme's own source; removing it is open.", ""]
     DOC.write_text("\n".join(lines) + "\n")
 
 
