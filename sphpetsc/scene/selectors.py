@@ -63,15 +63,20 @@ class Selector:
         return set()
 
 
+def _segment_index(view: ParticleView, what: str, segment: str) -> int:
+    """The index of boundary segment ``segment``, refused by name if the domain has none."""
+    if segment not in view.boundary_names:
+        raise InputError(f"{what}({segment!r}): the domain has no boundary segment of that "
+                         f"name; segments: {', '.join(view.boundary_names) or 'none'}")
+    return view.boundary_names.index(segment)
+
+
 @dataclass(frozen=True, eq=False)
 class _On(Selector):
     segment: str
 
     def mask(self, view):
-        if self.segment not in view.boundary_names:
-            raise InputError(f"on({self.segment!r}): the domain has no boundary segment of that "
-                             f"name; segments: {', '.join(view.boundary_names) or 'none'}")
-        bit = np.int64(1) << view.boundary_names.index(self.segment)
+        bit = np.int64(1) << _segment_index(view, "on", self.segment)
         return (view.tags & bit) != 0
 
     def names(self):
@@ -86,12 +91,10 @@ class _Images(Selector):
     segment: str
 
     def mask(self, view):
-        if self.segment not in view.boundary_names:
-            raise InputError(f"images({self.segment!r}): the domain has no boundary segment of "
-                             f"that name; segments: {', '.join(view.boundary_names) or 'none'}")
+        k = _segment_index(view, "images", self.segment)
         if view.layer is None:
             return np.zeros(len(view.x), bool)
-        return view.layer == view.boundary_names.index(self.segment)
+        return view.layer == k
 
     def names(self):
         return {("images", self.segment)}
