@@ -24,7 +24,10 @@ class FluxTerm:
         self.pb = problem
         self.name = "anisotropic_flux" if problem.anisotropic else "isotropic_flux"
         p = problem.p
-        self.kvec = {c: p.global_vector() for c in problem.ops.components}
+        if problem.ops.laplacian_only:  # k is written straight into the operator's block
+            self.kvec = {problem.ops.components[0]: problem.ops.isotropic_k_vector()}
+        else:
+            self.kvec = {c: p.global_vector() for c in problem.ops.components}
 
     def k_components(self, kr: np.ndarray) -> dict:
         for c, kv in self.kvec.items():

@@ -225,6 +225,7 @@ class SPHOperators:
         # (the conservative scheme keeps one Mat per component: its moment conditions are
         # per component)
         self.laplacian_only = bool(laplacian_only) and not conservative
+        self.div_calls = 0  # div_k_grad_isotropic evaluations (last_products belong to the last)
         if self.laplacian_only and anisotropic:
             raise InputError("laplacian_only needs an isotropic scene (anisotropic=False)")
         if self.laplacian_only:
@@ -470,16 +471,18 @@ class SPHOperators:
         return self._dense
 
     def laplacian_head_operator(self, correct: np.ndarray) -> PETSc.Mat:
-        r"""The constant Mat :math:`W_H = \tfrac12 W - \sum_{m'} \mathrm{diag}(\chi\,c^{m'})
-        G^{m'}` of an isotropic scene (collective; built once and kept).
+        r"""The constant Mat :math:`W_H = \tfrac12 W - \tfrac12\mathrm{diag}(W\mathbf 1)
+        - \sum_{m'} \mathrm{diag}(\chi\,c^{m'}) G^{m'}` of an isotropic scene (collective;
+        built once and kept).
 
         With a scalar permeability the correction term of eq. (57),
         :math:`-\sum_{m'} k_i c_i^{m'} (\tilde\nabla^{m'} H)_i`, is :math:`-k_i (C H)_i` for a
         constant C (``correct`` = χ is 0 on the eq. 72 free-surface rows), so it joins the
-        :math:`\tfrac12 k\circ(WH)` term: :math:`\nabla\cdot(k\nabla H) = k\circ(W_H H)
-        - \tfrac12 k\circ H\circ(W1) + \tfrac12 W(kH) - \tfrac12 H\circ(Wk)`. One MatMult
-        of :math:`W_H` and one MatMatMult of W with [kH, k] replace a MatMatMult with three
-        columns and d gradient MatMults.
+        :math:`\tfrac12 k\circ(WH - H\circ W\mathbf 1)` term:
+        :math:`\nabla\cdot(k\nabla H) = k\circ(W_H H) + \tfrac12 W(kH) - \tfrac12 H\circ(Wk)`.
+        One MatMult of :math:`W_H` and one MatMatMult of W with [kH, k] replace a MatMatMult
+        with three columns and d gradient MatMults; W's stored (zero) diagonal takes the
+        :math:`-\tfrac12 W\mathbf 1` shift without a new nonzero.
         """
         if not self.laplacian_only:
             raise InputError("laplacian_head_operator needs laplacian_only=True")
@@ -487,9 +490,9 @@ class SPHOperators:
             c = self.components[0]
             WH = self.W[c].duplicate(copy=True)
             WH.scale(0.5)
+            s = self.p.global_vector()
             if self.corr[c] is not None:
                 T = self.G[0].duplicate(copy=False)
-                s = self.p.global_vector()
                 for m, Gm in enumerate(self.G):
                     Gm.copy(T, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
                     s.getArray()[:] = np.asarray(correct, float) * self.corr[c][m].getArray(
@@ -497,7 +500,10 @@ class SPHOperators:
                     T.diagonalScale(s, None)
                     WH.axpy(-1.0, T, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
                 T.destroy()
-                s.destroy()
+            s.getArray()[:] = -0.5 * self.rowsum[c].getArray(readonly=True)
+            WH.setDiagonal(s, addv=PETSc.InsertMode.ADD_VALUES)
+            WH.assemble()
+            s.destroy()
             self._WH = WH
         return self._WH
 
@@ -505,47 +511,65 @@ class SPHOperators:
                              correct: np.ndarray) -> PETSc.Vec:
         r""":math:`\nabla\cdot(k\nabla H)` of an isotropic scene (eq. 57/72) with
         :meth:`laplacian_head_operator`: one MatMult and one two-column MatMatMult (collective).
-        Same numbers as :meth:`div_k_grad` to round-off."""
+        Same numbers as :meth:`div_k_grad` to round-off.
+
+        ``k`` may be :meth:`isotropic_k_vector` (it then already is X's second column). The
+        products :math:`W_H H` and :math:`Wk` stay readable as :attr:`last_products` until the
+        next call (the implicit Jacobian reuses them at the same iterate).
+        """
         with _EV_DIVKGRAD:
             WH = self.laplacian_head_operator(correct)
-            X, (xkh, xk), Y, (ykh, yk) = self._fused2()
+            X, xk_vec, Y, whh = self._fused2()
             c = self.components[0]
             kk = k.getArray(readonly=True)
             hh = H.getArray(readonly=True)
             xa = X.getDenseArray()
             np.multiply(kk, hh, out=xa[:, 0])
-            xa[:, 1] = kk
+            if k is not xk_vec:
+                xa[:, 1] = kk
             self.W[c].matMult(X, result=Y)  # [W (k H), W k]
-            WH.mult(H, out)
+            WH.mult(H, whh)
+            self.div_calls += 1
             ya = Y.getDenseArray()
             o = out.getArray()
-            tmp, half_r = self._iso_buffers(c)
-            # k (W_H H) - 0.5 k H (W1) + 0.5 W(kH) - 0.5 H (Wk), in place
-            np.multiply(hh, half_r, out=tmp)
-            o -= tmp
-            o *= kk
+            tmp = self._iso_buffers()
+            # k (W_H H) + 0.5 (W(kH) - H (Wk)), in place
+            np.multiply(kk, whh.getArray(readonly=True), out=o)
             np.multiply(hh, ya[:, 1], out=tmp)
             np.subtract(ya[:, 0], tmp, out=tmp)
             tmp *= 0.5
             o += tmp
         return out
 
-    def _iso_buffers(self, c):
+    @property
+    def last_products(self):
+        """(W_H H, W k) of the last :meth:`div_k_grad_isotropic` as local arrays (views)."""
+        X, xk_vec, Y, whh = self._fused2()
+        return whh.getArray(readonly=True), Y.getDenseArray()[:, 1]
+
+    def isotropic_k_vector(self) -> PETSc.Vec:
+        """A Vec that is the k column of :meth:`div_k_grad_isotropic`'s dense block: writing k
+        there saves a copy per evaluation (collective on first use)."""
+        return self._fused2()[1]
+
+    def _iso_buffers(self):
         if getattr(self, "_iso_buf", None) is None:
-            self._iso_buf = (np.empty(self.p.n_local),
-                             0.5 * self.rowsum[c].getArray(readonly=True).copy())
+            self._iso_buf = np.empty(self.p.n_local)
         return self._iso_buf
 
     def _fused2(self):
-        """Dense N×2 blocks X = [kH, k] and Y = W X for :meth:`div_k_grad_isotropic`."""
+        """Dense N×2 blocks X = [kH, k] and Y = W X for :meth:`div_k_grad_isotropic`, a Vec
+        aliasing X's k column, and the Vec of W_H H."""
         if getattr(self, "_dense2", None) is None:
             p = self.p
             n, N = p.n_local, p.n_global
             X = PETSc.Mat().createDense(((n, N), (PETSc.DECIDE, 2)), comm=self.comm)
             X.setUp()
             X.assemble()
+            xk = PETSc.Vec().createWithArray(X.getDenseArray()[:, 1], size=(n, N),
+                                              comm=self.comm)
             Y = self.W[self.components[0]].matMult(X)
-            self._dense2 = (X, (None, None), Y, (None, None))
+            self._dense2 = (X, xk, Y, p.global_vector())
         return self._dense2
 
     def div_k_grad(self, k: dict, H: PETSc.Vec, out: PETSc.Vec, *, correct=None) -> PETSc.Vec:

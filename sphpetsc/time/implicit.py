@@ -275,6 +275,7 @@ class ImplicitSolver:
         pb = self.pb
         st = pb.state(h.copy())
         div = pb.divergence(st, self._work[0]).getArray(readonly=True).copy()
+        self._res_div_calls = pb.ops.div_calls  # the W_H H, W k of this iterate (Jacobian)
         src = pb.sources(self.t_new)
         dte = self.theta * self.dt
         if self.form == "mixed":
@@ -324,7 +325,8 @@ class ImplicitSolver:
             newton = self.jacobian == "newton"
             second = newton and self.form == "h"
             last = getattr(self, "_last_state", None)
-            if last is not None and last.dkr is None and np.array_equal(last.h, h):
+            same = last is not None and last.dkr is None and np.array_equal(last.h, h)
+            if same:
                 # SNES evaluates J where it last evaluated F: keep that state's S_r, k_r, C~
                 # and add only the derivatives (a local choice: no collective depends on it)
                 st = pb.add_derivatives(last, second=second) if newton else last
@@ -333,7 +335,11 @@ class ImplicitSolver:
             pb._mirror(st, pb._H)
             kvec, diag, tmp = self._work[1], self._work[2], self._work[3]
             if pb.ops.laplacian_only:
-                self._jacobian_isotropic(st, h, P, newton)
+                # the residual's W_H H and W k at this iterate, if nothing has overwritten them;
+                # it skips two MatMults, so every rank must agree (collective decision)
+                mine = same and pb.ops.div_calls == getattr(self, "_res_div_calls", -1)
+                reuse = self.comm.allreduce(bool(mine), op=MPI.LAND)
+                self._jacobian_isotropic(st, h, P, newton, reuse)
                 return self._finish_jacobian(J, P)
             P.zeroEntries()
             diag.set(0.0)
@@ -405,23 +411,23 @@ class ImplicitSolver:
             J.assemble()
         return True
 
-    def _jacobian_isotropic(self, st, h, P, newton: bool):
+    def _jacobian_isotropic(self, st, h, P, newton: bool, reuse: bool = False):
         r"""The Jacobian of an isotropic scene from the constant :math:`W_H` (see
         :meth:`sphpetsc.sph.assembly.SPHOperators.laplacian_head_operator`).
 
-        With :math:`\mathrm{div} = k\circ(W_H H) - \tfrac12 k\circ H\circ r
-        + \tfrac12 W(kH) - \tfrac12 H\circ(Wk)` (r = W1):
+        With :math:`\mathrm{div} = k\circ(W_H H) + \tfrac12 W(kH) - \tfrac12 H\circ(Wk)`:
 
         .. math::
             \partial\,\mathrm{div}/\partial H = \mathrm{diag}(k) W_H
-                + \tfrac12 W \mathrm{diag}(k) - \tfrac12\mathrm{diag}(k r + Wk), \\
-            \partial\,\mathrm{div}/\partial k = \mathrm{diag}(W_H H - \tfrac12 H r)
+                + \tfrac12 W \mathrm{diag}(k) - \tfrac12\mathrm{diag}(Wk), \\
+            \partial\,\mathrm{div}/\partial k = \mathrm{diag}(W_H H)
                 + \tfrac12 W\mathrm{diag}(H) - \tfrac12 \mathrm{diag}(H) W,
 
         the second times dk/dh (Newton). The off-diagonal part of the second combines with the
         first's :math:`\tfrac12 W\mathrm{diag}(k)` into
         :math:`\tfrac12 W \mathrm{diag}(k + H k') - \tfrac12\mathrm{diag}(H) W
-        \mathrm{diag}(k')`: 5-6 passes over the Mat values instead of 14.
+        \mathrm{diag}(k')`: 5-6 passes over the Mat values instead of 14. With ``reuse`` the
+        residual's :math:`W_H H` and :math:`Wk` at this iterate are taken as they are.
         """
         pb = self.pb
         ops_ = pb.ops
@@ -431,21 +437,26 @@ class ImplicitSolver:
         Wt = self._scratch_mat()
         kvec, diag, tmp = self._work[1], self._work[2], self._work[3]
         k = st.kr * pb.ksat[:, 0, 0]
-        r = ops_.rowsum[c].getArray(readonly=True)
         H = st.H
         # P = -diag(k) W_H  (the residual is storage - div)
         WH.copy(P, structure=_SAME)
         kvec.getArray()[:] = -k
         P.diagonalScale(kvec, None)
-        kvec.getArray()[:] = k
-        W.mult(kvec, tmp)
-        d = 0.5 * (k * r + tmp.getArray(readonly=True))
+        if reuse:
+            whh, wk = ops_.last_products
+        else:
+            kvec.getArray()[:] = k
+            W.mult(kvec, tmp)
+            wk = tmp.getArray(readonly=True).copy()
+        d = 0.5 * wk
         if newton:
             dk = st.dkr * pb.ksat[:, 0, 0]
-            Hv = pb._H
-            Hv.getArray()[:] = H
-            WH.mult(Hv, tmp)
-            d -= (tmp.getArray(readonly=True) - 0.5 * H * r) * dk
+            if not reuse:
+                Hv = pb._H
+                Hv.getArray()[:] = H
+                WH.mult(Hv, tmp)
+                whh = tmp.getArray(readonly=True)
+            d -= whh * dk
             # -0.5 W diag(k + H dk) + 0.5 diag(H) W diag(dk)
             W.copy(Wt, structure=_SAME)
             kvec.getArray()[:] = k + H * dk
