@@ -152,30 +152,30 @@ def main():
             out = pb.p.global_vector()
             sim.rate(0.0, h, out)  # the first rate builds the fused dense blocks
             mark("solver")
-            comm.Barrier()
-            t0 = time.perf_counter()
-            for _ in range(args.steps):
+            def timed(fn):
+                """Median over args.steps calls, each timed between barriers (the slowest
+                rank's time): robust against the other work of a shared machine."""
+                walls = []
+                for _ in range(args.steps):
+                    comm.Barrier()
+                    t0 = time.perf_counter()
+                    fn()
+                    comm.Barrier()
+                    walls.append(time.perf_counter() - t0)
+                return float(np.median(walls))
+
+            def rate():
                 sim.rate(0.0, h, out)
                 h.axpy(1e-12, out)
-            comm.Barrier()
-            res["rate_wall"] = (time.perf_counter() - t0) / args.steps
+
+            res["rate_wall"] = timed(rate)
             W = next(iter(pb.ops.W.values()))
             y = pb.p.global_vector()
-            comm.Barrier()
-            t0 = time.perf_counter()
-            for _ in range(args.steps):
-                W.mult(h, y)
-            comm.Barrier()
-            res["matmult_wall"] = (time.perf_counter() - t0) / args.steps
+            res["matmult_wall"] = timed(lambda: W.mult(h, y))
             res["rate_in_matmults"] = res["rate_wall"] / res["matmult_wall"]
             st = pb.state(h.getArray(readonly=True).copy())
             Hv = pb.p.global_vector(st.H)
-            comm.Barrier()
-            t0 = time.perf_counter()
-            for _ in range(args.steps):
-                pb.flux.apply(st, Hv, out)
-            comm.Barrier()
-            res["div_wall"] = (time.perf_counter() - t0) / args.steps
+            res["div_wall"] = timed(lambda: pb.flux.apply(st, Hv, out))
             res["div_in_matmults"] = res["div_wall"] / res["matmult_wall"]
             mark("steps")
         elif args.kind == "newton":
