@@ -80,7 +80,10 @@ def one(name: str, integrator: str, method: str | None, variant: str,
                                            np.max(sim.h_final - hi), 0.0))
         row["error"] = float(ref(sim))
     elif extra is not None:  # a case's EXTRA configuration: (integrator, method, options, label)
-        integ, meth, options, label = mod.EXTRA[extra]
+        integ, meth, options, label, *case_params = mod.EXTRA[extra]
+        if case_params:  # the row's own case parameters (e.g. another boundary layout)
+            params = {**params, **case_params[0]}
+            ref = mod.reference(params)
         row = hc.evaluate(mod, integ, meth, params, reference=ref, options=options)
         row["integrator"] = label
         row.pop("solver", None)

@@ -319,7 +319,7 @@ def _face_flux(kmean, KL, KR, dKL, dKR, hL, hR, zL, zR, dist):
 # ---------------------------------------------------------------------------
 class _Column:
     def __init__(self, L, N, soil, top, bottom, Ss, kmean, formulation,
-                 c_floor):
+                 c_floor, storage="saturation"):
         self.L = float(L)
         self.N = int(N)
         self.dz = self.L / self.N
@@ -328,6 +328,9 @@ class _Column:
         self.top = dict(top)
         self.bottom = dict(bottom)
         self.Ss = float(Ss)
+        if storage not in ("saturation", "constant"):
+            raise ValueError("storage must be 'saturation' or 'constant'")
+        self.storage_form = storage
         self.kmean = kmean
         self.form = formulation
         self.c_floor = c_floor
@@ -362,7 +365,7 @@ class _Column:
         h = u
         w = self.soil.theta(h)
         if self.Ss > 0:
-            w = w + self.Ss * self.soil.G(h)
+            w = w + self.Ss * (h if self.storage_form == "constant" else self.soil.G(h))
         return float(np.sum(w) * self.dz)
 
     # boundary fluxes -------------------------------------------------------
@@ -446,7 +449,8 @@ class _Column:
     def _ceff(self, h):
         ceff = self.soil.C(h)
         if self.Ss > 0:
-            ceff = ceff + self.Ss * self.soil.S(h)
+            ceff = ceff + self.Ss * (1.0 if self.storage_form == "constant"
+                                     else self.soil.S(h))
         else:
             ceff = np.maximum(ceff, self.c_floor)
         return ceff
@@ -573,7 +577,8 @@ class _Column:
 # ---------------------------------------------------------------------------
 def solve(L, N, soil, top, bottom, h0, times, Ss=0.0, rtol=1e-9, atol=1e-11,
           kmean="arithmetic", method="Radau", formulation="auto",
-          c_floor=1e-10, max_step=np.inf, first_step=None, jac="analytic"):
+          c_floor=1e-10, max_step=np.inf, first_step=None, jac="analytic",
+          storage="saturation"):
     """Solve the 1D Richards equation on a vertical column.
 
     Parameters
@@ -596,6 +601,10 @@ def solve(L, N, soil, top, bottom, h0, times, Ss=0.0, rtol=1e-9, atol=1e-11,
         Output times (days), integration starts at ``t = 0``.
     Ss : float, optional
         Specific storage (1/m), default 0.
+    storage : {"saturation", "constant"}, optional
+        ``"saturation"`` (HYDRUS): the storage term is ``Ss S(h) dh/dt``;
+        ``"constant"``: ``Ss dh/dt`` (the C_l h of eqs. 28-29 of Lian et al. 2021,
+        as sphpetsc stores it).
     rtol, atol : float, optional
         solve_ivp tolerances (atol applies to theta or h depending on the
         formulation, and to the cumulative volumes).
@@ -648,7 +657,7 @@ def solve(L, N, soil, top, bottom, h0, times, Ss=0.0, rtol=1e-9, atol=1e-11,
         raise ValueError("formulation must be 'auto', 'theta' or 'h'")
     if formulation == "theta" and Ss != 0:
         raise ValueError("formulation='theta' requires Ss == 0; use 'h'")
-    col = _Column(L, N, soil, top, bottom, Ss, kmean, formulation, c_floor)
+    col = _Column(L, N, soil, top, bottom, Ss, kmean, formulation, c_floor, storage)
     sl = col.soil
 
     times = np.asarray(times, dtype=float)

@@ -243,6 +243,38 @@ def test_random_particle_error_is_the_disorder():
     assert res["rows"]["newton"]["error"] > 2 * err_lattice
 
 
+_IMAGES: dict = {}
+
+
+def _random_with_images():
+    """The random-particle case with its heads at the faces (``boundary="reflected"``),
+    TEST size, Newton: run once."""
+    if not _IMAGES:
+        mod = load("random_particles")
+        params = dict(mod.TEST, boundary="reflected")
+        row = hard_common.evaluate(mod, "implicit", "newton", params,
+                                   reference=mod.reference(params))
+        _IMAGES.update(row)
+    return _IMAGES
+
+
+def test_random_particles_images_cut_the_volume_error():
+    """Images at the faces of the unrelaxed random set: the infiltrated volume within 5 % of
+    the finite-volume column (measured 0.021, against 0.447 with the heads on the tagged first
+    row), and the discrete system conserves (measured 1.7e-8)."""
+    row = _random_with_images()
+    assert row["ok_run"] and row["finite"]
+    assert row["error"] < 0.05
+    assert results("random_particles")["rows"]["newton"]["error"] > 5 * row["error"]
+    assert row["balance_discrete"] < 1e-6
+
+
+@pytest.mark.xfail(strict=True, reason="odd images (2 H_b - H_k) put a negative coefficient "
+                   "on H_k: not monotone on a random set; measured 5.2e-3 m above h = 0")
+def test_random_particles_images_keep_the_bounds():
+    assert _random_with_images()["bound_violation"] <= 1e-3
+
+
 @pytest.mark.parametrize("integrator", ["explicit"])
 def test_seepage_face_switches_on_and_off(integrator):
     row = results("seepage_switch")["rows"][integrator]
