@@ -47,7 +47,12 @@ PCS = {
         "-pc_type", "gamg", "-mg_levels_ksp_type", "chebyshev", "-mg_levels_pc_type", "jacobi"],
     "GAMG, SOR smoothing (sphpetsc's default without hypre)": ["-pc_type", "gamg"],
     "hypre BoomerAMG (sphpetsc's default from 20,000 particles)": ["-pc_type", "hypre"],
+    # the preconditioner kept for two Newton iterations: PC set-up halves, KSP grows (one size)
+    "hypre BoomerAMG, rebuilt every 2nd Newton iteration": [
+        "-pc_type", "hypre", "-snes_lag_preconditioner", "2"],
 }
+#: configurations measured at one size only (a comparison, not a weak-scaling row)
+ONE_SIZE = {"hypre BoomerAMG, rebuilt every 2nd Newton iteration": 1e6}
 DEFAULT_LARGE = "hypre BoomerAMG (sphpetsc's default from 20,000 particles)"
 GAMG_SOR = "GAMG, SOR smoothing (sphpetsc's default without hypre)"
 #: the Muskat dam at a large step: where ILU's iteration count grows like 1/dx
@@ -236,6 +241,8 @@ def main():
                     continue  # diverges from 1e5 on (see the rows below): 500 costly iterations
                 if "ILU" in name and n > 1.5e6:
                     continue  # its iterations grow like 1/dx (rows below); an hour at 4e6
+                if name in ONE_SIZE and n != ONE_SIZE[name]:
+                    continue
                 print(f"newton N={n:g} {name} (load {load()})", flush=True)
                 r = run(2, ["newton", n, "--steps", 2, "--", "-seepage_max_retries", "0",
                             "-seepage_progress", "1e9", "-ksp_max_it", "500", *opts],
