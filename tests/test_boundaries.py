@@ -380,3 +380,54 @@ def test_flux_face_switch_same_on_1_2_3_ranks(tmp_path, kind):
         assert r["surface"] == res[0]["surface"]
         np.testing.assert_allclose(r["h"], res[0]["h"], rtol=0, atol=1e-9)
         np.testing.assert_allclose(r["runoff"], res[0]["runoff"], rtol=1e-9)
+
+
+def _seepage_column(integrator: str, dx: float = 0.05):
+    """A 1 m column of the vG soil with a perched water table (h = 0.3 - z) over a seepage
+    face at its base, impervious top: it drains through the face, which stays active
+    (h = 0 at z = 0) while water leaves."""
+    from sphpetsc.scene import SeepageFace, column
+    from sphpetsc.scene.soils import from_name
+
+    soil = from_name("van_genuchten_mualem", S_sat=1.0, S_res=0.02, g_a=2.24, g_n=2.286,
+                     g_l=0.0)
+    mat = Material(soil=soil, k_sat=1.0, porosity=0.36, storage=0.05, dim=1, k_unit="m/day")
+    sc = column(height=1.0, dx=dx, material=mat, top=None, bottom=None,
+                initial=lambda x: 0.3 - x[:, 0], output_times=[0.05, 0.1])
+    sc.add_condition("bottom", SeepageFace())
+    if integrator == "explicit":
+        return ExplicitSolver(sc, cfl=0.1)
+    method, theta = {"newton": ("newton", 1.0), "modified-picard": ("modified-picard", 1.0),
+                     "crank-nicolson": ("newton", 0.5)}[integrator]
+    return ImplicitSolver(sc, method=method, theta=theta, dt_max=0.1 / 100)
+
+
+def test_seepage_face_on_images_under_every_integrator():
+    """Issue 11, deliverable 3: a seepage face acting at the face through images, under
+    Newton, modified Picard, Crank-Nicolson and the explicit integrator. While water leaves
+    the face holds h = 0 at z = 0, so the drained volume is that of the same column with a
+    prescribed h = 0 at its base: the independent finite-volume solution
+    (bench/richards_fv.py, 800 cells; 400 cells differ by 8e-7) gives it; each integrator
+    within 0.5 % (measured -0.15 % Newton and modified Picard, -0.20 % Crank-Nicolson at
+    dt = 1e-3 day, the same at dx = 0.025: the time step's error; +0.02 % explicit), the face
+    active at the end, and the balance closed (explicit: 2.9e-4, the h-form update)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    import richards_fv
+
+    fv = richards_fv.solve(1.0, 800, {"model": "vgm", "alpha": 2.24, "n": 2.286, "l": 0.0,
+                                      "Ks": 1.0, "theta_s": 0.36, "theta_r": 0.36 * 0.02},
+                           top={"type": "flux", "q": 0.0}, bottom={"type": "head", "h": 0.0},
+                           h0=lambda z: 0.3 - z, times=[0.0, 0.1], Ss=0.05,
+                           storage="constant", method="BDF", rtol=1e-8, atol=1e-11)
+    drained_fv = float(fv["cum_bottom"][-1])
+    for integ in ("newton", "modified-picard", "crank-nicolson", "explicit"):
+        sim = _seepage_column(integ)
+        s = sim.run(None)
+        b = s["water_balance"][-1]
+        assert b["seepage_out"] > 0, (integ, b)
+        assert abs(b["seepage_out"] - drained_fv) < 0.005 * drained_fv, (integ, b, drained_fv)
+        assert s["water_balance_error"] < (1e-3 if integ == "explicit" else 1e-7), integ
+        assert s["surface"]["bottom"]["state"] == "seeping", (integ, s["surface"])

@@ -87,8 +87,8 @@ _SAME = PETSc.Mat.Structure.SAME_NONZERO_PATTERN
 #: at 1.3e4 both take the same wall time
 AMG_FROM = 20_000
 #: BoomerAMG when PETSc has hypre: on the zoned dam (cases/zoned_dam.py, 2 ranks, to steady
-#: state) 7.2 / 7.4 GMRES iterations per Newton iteration at 2.3e4 / 9.2e4 particles against
-#: 28.6 / 47.2 with GAMG + SOR, 8.6 s / 42 s against 14 s / 128 s, the same Newton iterations
+#: state) 7.3 / 7.7 GMRES iterations per Newton iteration at 2.3e4 / 9.2e4 particles against
+#: 29.5 / 52.9 with GAMG + SOR, 8 s / 36 s against 14 s / 110 s, the same Newton iterations
 AMG_PREFERRED = "hypre"
 GAMG_DEFAULTS = {"mg_levels_ksp_type": "richardson", "mg_levels_pc_type": "sor"}
 
