@@ -94,6 +94,28 @@ def test_jacobian_after_residual_reuses_its_state_exactly(aniso):
     assert np.abs(other - fresh).max() > 0
 
 
+def test_jacobian_reuses_only_products_its_residual_made():
+    """The isotropic Jacobian takes W_H H and W k from the residual at the same iterate only
+    if that residual computed them: with harmonic averaging the flux term never does, and
+    the Jacobian must be the one a fresh evaluation gives (it once took stale products)."""
+    from sphpetsc.problem import SeepageProblem
+
+    soil = from_name("van_genuchten_mualem", S_sat=1.0, S_res=0.02, g_a=2.24, g_n=2.286, g_l=0.5)
+    x, sc = _random_scene(2, soil, False)
+    sim = ImplicitSolver(SeepageProblem(sc, averaging="harmonic"), method="newton")
+    h = -0.5 - x[:, 1] + 0.3 * np.sin(5 * x[:, 0])
+    sim.h_old = h - 0.05
+    sim.theta_old = sim.pb.state(sim.h_old.copy()).water
+    sim.dt, sim.t_new = 0.01, 0.01
+    sim.pb.ops.div_k_grad_isotropic(sim.p.global_vector(0.1 + 0 * h), sim.p.global_vector(h),
+                                    sim.p.global_vector(), sim.pb.correct.getArray())
+    sim._residual(None, sim.p.global_vector(h), sim.p.global_vector())
+    after_residual = _assembled(sim, h)
+    sim._last_state = None
+    fresh = _assembled(sim, h)
+    np.testing.assert_array_equal(after_residual, fresh)
+
+
 METHODS = ["picard", "modified-picard", "newton"]
 
 

@@ -274,8 +274,10 @@ class ImplicitSolver:
         """
         pb = self.pb
         st = pb.state(h.copy())
+        before = pb.ops.div_calls
         div = pb.divergence(st, self._work[0]).getArray(readonly=True).copy()
-        self._res_div_calls = pb.ops.div_calls  # the W_H H, W k of this iterate (Jacobian)
+        # the W_H H, W k of this iterate (Jacobian), if this residual made them (one call)
+        self._res_div_calls = pb.ops.div_calls if pb.ops.div_calls == before + 1 else -2
         src = pb.sources(self.t_new)
         dte = self.theta * self.dt
         if self.form == "mixed":
