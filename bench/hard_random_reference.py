@@ -24,12 +24,15 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent / "cases"))
 import richards_fv  # noqa: E402
+from hard_common import C_TABLE1, POROSITY, TABLE1  # noqa: E402  (the case's own soil)
 
 OUT = HERE.parent / "tests" / "data" / "reference" / "hard_random_column_fv.csv"
-SOIL = {"model": "vgm", "alpha": 3.383, "n": 1.3774, "l": 1.25, "Ks": 1.0,
-        "theta_s": 0.36, "theta_r": 0.36 * 0.0625}
-STORAGE = 0.0209297658  # C_l of cases/hard_common.py (C_TABLE1)
+_EX23 = TABLE1["ex23"]
+SOIL = {"model": "vgm", "alpha": _EX23["g_a"], "n": _EX23["g_n"], "l": _EX23["g_l"], "Ks": 1.0,
+        "theta_s": POROSITY * _EX23["S_sat"], "theta_r": POROSITY * _EX23["S_res"]}
+STORAGE = C_TABLE1
 TIMES = [0.0, 0.1, 0.2]
 
 

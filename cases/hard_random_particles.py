@@ -131,10 +131,12 @@ def bounds(sim, params):
 
 def diagnostics(sim, s, params):
     from sphpetsc.sph.generators import quality
-    try:
-        q = quality(particles(params.get("n", 300))).as_dict()
-    except Exception:  # quality() is a diagnostic only
-        q = {}
+    q = {}
+    if params.get("boundary", "tagged") == "tagged":  # the set of particles() is the run's
+        try:
+            q = quality(particles(params.get("n", 300), params.get("seed", 0))).as_dict()
+        except Exception:  # quality() is a diagnostic only
+            q = {}
     return {"particles": len(sim.h_final),
             **{k: v for k, v in q.items() if isinstance(v, float)}}
 
@@ -164,7 +166,8 @@ def reference(params):
         raise ValueError(f"no finite-volume reference at t = {t_end:g} day in {REFERENCE} "
                          "(rerun bench/hard_random_reference.py with that time)")
     data = np.loadtxt(REFERENCE, delimiter=",")
-    z1, h1 = data[:, 0], data[:, 1 if t_end == 0.1 else 2]
+    header = [ln[2:] for ln in REFERENCE.read_text().splitlines() if ln.startswith("# z,")]
+    z1, h1 = data[:, 0], data[:, header[0].split(",").index(f"h_{t_end:g}")]
     inflow_1d = meta[key]
 
     def err(sim):
