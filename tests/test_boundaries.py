@@ -431,3 +431,72 @@ def test_seepage_face_on_images_under_every_integrator():
         assert abs(b["seepage_out"] - drained_fv) < 0.005 * drained_fv, (integ, b, drained_fv)
         assert s["water_balance_error"] < (1e-3 if integ == "explicit" else 1e-7), integ
         assert s["surface"]["bottom"]["state"] == "seeping", (integ, s["surface"])
+
+
+def _ex3(dx=0.5, t_end=1.0, integrator="implicit"):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "cases"))
+    import nonhomogeneous_dam
+
+    sc = nonhomogeneous_dam.scene(dx=dx, t_end=t_end, n_out=1)
+    if integrator == "explicit":
+        return ExplicitSolver(sc, cfl=0.1)
+    return ImplicitSolver(sc, method="newton", dt0=1e-4)
+
+
+def test_junction_of_odd_and_even_images_books_its_water():
+    """Where a face's condition changes (tail water and a dry seepage face, seeping and dry
+    parts) a copy image meets its partner odd image: the pair (a, g) with g a copy exchanges
+    water that belongs to the odd partner's Dirichlet exchange (images._setup_junctions).
+    Unbooked, it was a 'scheme source' of 9.3e-3 of the through-flow on Example 3 at dx 0.25
+    on a lattice, where eq. 57 is conservative; booked, the physical balance equals the
+    discrete one. The dry images' own pairs are not zero: the test would fail without the
+    junction booking."""
+    sim = _ex3()
+    s = sim.run(None)
+    pb = sim.pb
+    assert pb._junction is not None and len(pb._junction["a"]) > 0
+    st = pb.state(sim.h_final.copy())
+    pb._mirror(st, pb._H)
+    dry = pb.mirror_copy & pb._seep_images
+    unbooked = float(pb._image_exchange(st, dry).sum())
+    b = s["water_balance"][-1]
+    q_out = b["seepage_out"] / 1.0  # per day, roughly the last rate
+    assert abs(unbooked) > 1e-3 * q_out, (unbooked, q_out)
+    assert s["water_balance_error"] < 1e-7, s["water_balance_error"]
+    assert abs(s["water_balance_error"] - s["water_balance_error_discrete"]) < 1e-8
+
+
+def test_junction_booking_same_on_1_2_4_ranks(tmp_path):
+    """The junction pairs are found and booked collectively: the same heads and seepage
+    outflow on 1, 2 and 4 ranks; on 4 ranks one rank owns no junction pair."""
+    res = []
+    for n in (1, 2, 4):
+        out = tmp_path / f"r{n}.json"
+        mpirun(n, [str(__import__("pathlib").Path(__file__).parent / "mpi_scripts"
+                       / "junction.py"), str(out)], timeout=300)
+        res.append(json.loads(out.read_text()))
+    assert 0 in res[2]["owners"], res[2]["owners"]
+    for r in res[1:]:
+        np.testing.assert_allclose(r["h"], res[0]["h"], rtol=0, atol=1e-8)
+        np.testing.assert_allclose(r["seepage_out"], res[0]["seepage_out"], rtol=1e-8)
+        assert r["balance"] < 1e-7
+
+
+def test_dropped_petsc_objects_are_freed_during_a_run():
+    """petsc4py (3.18) frees a dropped Vec or Mat only in PETSc.garbage_cleanup; the solvers
+    call it on a fixed schedule. Measured before: the resident set of this explicit image
+    run grew by 68 KB per step (184 MB over 2,700 steps), after: flat."""
+
+    def rss_mib():
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * 4096 / 2**20
+
+    sim = _ex3(dx=0.25, t_end=0.02, integrator="explicit")
+    r0 = rss_mib()
+    s = sim.run(None)
+    grown = rss_mib() - r0
+    assert s["steps"] > 800, s["steps"]
+    assert grown < 15.0, f"resident set grew by {grown:.1f} MiB over {s['steps']} steps"

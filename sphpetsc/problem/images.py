@@ -72,6 +72,122 @@ class ImageBoundaries:
                 dm = self.drain[self.mirror]
                 self._shift_m[dm] = self.gravity_z[self.drain] - gz_link[dm]
         self._setup_flux_images()
+        self._setup_junctions()
+
+    def _setup_junctions(self) -> None:
+        r"""The pairs that cross a face where odd and even images meet (collective).
+
+        A soil particle a and an image g = R(b) of soil particle b (R: the reflection that made
+        g, across a segment or through a corner) exchange
+        :math:`F_{ag} = V_a W_{ag} \bar k_{ag} (H_g - H_a)`; its *partner* pair is (b, R(a)),
+        the same pair seen from the other side of the face. For two copies (an impervious
+        face) the two cancel exactly on a lattice; for two odd images both are booked as
+        water through the face. Where the face's condition changes between b's and a's
+        images (tail water and a dry seepage face, a seeping and a dry part), g copies while
+        R(a) is odd: the two together are :math:`2 V_a W_{ag} \bar k (H_b(a) - H_a)`, the
+        Dirichlet exchange of a with its own face point, so :math:`F_{ag}` is booked with
+        R(a)'s condition (:meth:`junction_exchange`) and no water crosses the dry part.
+        Found here: the pairs (a, g) with a partner image R(a) != g. The image table is
+        gathered on every rank (O(perimeter) entries, not O(N))."""
+        p, comm = self.p, self.comm
+        self._junction = None
+        if self._mirror_scatter is None or p.dim != 2:
+            return  # no images, or a column (a face is a point: no junction)
+        from scipy.spatial import cKDTree
+
+        g_loc = np.flatnonzero(self.mirror)
+        xg, xl = p.x[g_loc], self._xl
+        rows = np.concatenate(comm.allgather(p.rows[g_loc].astype(np.int64)))
+        Xg = np.concatenate(comm.allgather(xg)) if len(rows) else np.zeros((0, 2))
+        Xl = np.concatenate(comm.allgather(xl)) if len(rows) else np.zeros((0, 2))
+        if not len(rows):
+            return
+        m = 0.5 * (Xg + Xl)
+        d = Xg - Xl
+        dist = np.hypot(d[:, 0], d[:, 1])
+        dom = getattr(self.scene, "domain", None)
+        scale = float(np.sqrt(np.median(p.volume))) if p.n_local else 0.0
+        scale = comm.allreduce(scale, op=MPI.MAX)
+        tol = 1e-8 * max(scale, 1e-300)
+        corner = np.zeros(len(rows), bool)
+        if dom is not None and hasattr(dom, "edge_start"):
+            verts = np.asarray(dom.edge_start)
+            dv = np.hypot(*(m[:, None, :] - verts[None, :, :]).transpose(2, 0, 1))
+            corner = (dv < tol).any(axis=1)
+        # which condition each image carries, and whether its rule can switch: pairs whose
+        # image and partner always follow one rule never cross a junction
+        kind = np.full(p.n_local, -1, np.int64)
+        switch = np.zeros(p.n_local, bool)
+        for ib, (_b, cond, idx) in enumerate(self.bc):
+            kind[idx] = ib
+            switch[idx] = isinstance(cond, (SeepageFace, Flux))
+        kind_all = np.concatenate(comm.allgather(kind[g_loc]))
+        switch_all = np.concatenate(comm.allgather(switch[g_loc]))
+        tree = cKDTree(Xg)
+        hmax = comm.allreduce(float(p.h.max(initial=0.0)), op=MPI.MAX)
+        soil = np.flatnonzero(~self.mirror)
+        near = tree.query_ball_point(p.x[soil], r=2.0 * hmax * (1 + 1e-9)) if len(soil) else []
+        cnt = np.array([len(c) for c in near], np.int64)
+        a_rows = np.repeat(soil, cnt) if len(soil) else np.zeros(0, np.int64)
+        g_pos = (np.concatenate([np.asarray(c, np.int64) for c in near]) if cnt.sum()
+                 else np.zeros(0, np.int64))
+        xa = p.x[a_rows]
+        mj, dj = m[g_pos], d[g_pos]
+        n = dj / dist[g_pos, None] if len(g_pos) else dj
+        line = xa - 2.0 * ((xa - mj) * n).sum(axis=1)[:, None] * n
+        ra = np.where(corner[g_pos, None], 2.0 * mj - xa, line)
+        dd, p_pos = tree.query(ra) if len(ra) else (np.zeros(0), np.zeros(0, np.int64))
+        p_pos = np.asarray(p_pos, np.int64)
+        ok = (dd < tol) & (p_pos != g_pos)
+        ok &= (kind_all[g_pos] != kind_all[np.minimum(p_pos, len(rows) - 1)]) | \
+            switch_all[g_pos] | switch_all[np.minimum(p_pos, len(rows) - 1)]
+        a_rows, g_pos, p_pos = a_rows[ok], g_pos[ok], p_pos[ok]
+        # V_a W_c[a, g] for every component (0 where the pair is not in the pattern)
+        w = {}
+        for c in self.ops.components:
+            W = self.ops.W[c]
+            vals = np.zeros(len(a_rows))
+            for i, (a, j) in enumerate(zip(a_rows, g_pos)):
+                vals[i] = W.getValue(int(p.rows[a]), int(rows[j]))
+            w[c] = p.volume[a_rows] * vals if len(a_rows) else vals
+        keep = np.zeros(len(a_rows), bool)
+        for v in w.values():
+            keep |= v != 0.0
+        self._junction = {"a": a_rows[keep], "g": g_pos[keep], "partner": p_pos[keep],
+                          "w": {c: v[keep] for c, v in w.items()}, "n_images": len(rows),
+                          "local": g_loc}
+        if not comm.allreduce(int(keep.sum())):
+            self._junction = None  # no image has a partner: the same on every rank
+
+    def junction_exchange(self, st: State, held: np.ndarray) -> np.ndarray:
+        r"""Water booked on each owned image for the pairs of :meth:`_setup_junctions`
+        whose image copies (not ``held``) while the partner image is ``held`` (collective;
+        per owned particle, non-zero only on held images). ``st`` must carry the images'
+        H and k (:meth:`_mirror`)."""
+        p, comm = self.p, self.comm
+        out = np.zeros(p.n_local)
+        J = self._junction
+        if J is None:
+            return out
+        loc = J["local"]
+        H_all = np.concatenate(comm.allgather(st.H[loc]))
+        kr_all = np.concatenate(comm.allgather(st.kr[loc]))
+        held_all = np.concatenate(comm.allgather(held[loc]))
+        ksat_all = np.concatenate(comm.allgather(self.ksat[loc]))
+        a, g, part = J["a"], J["g"], J["partner"]
+        use = ~held_all[g] & held_all[part]
+        f = np.zeros(len(a))
+        for c, wc in J["w"].items():
+            fac = 1.0 if c[0] == c[1] else 2.0
+            ka = st.kr[a] * self.ksat[a, c[0], c[1]]
+            kg = kr_all[g] * ksat_all[g, c[0], c[1]]
+            f += 0.5 * fac * wc * (ka + kg) * (H_all[g] - st.H[a])
+        bins = np.zeros(J["n_images"])
+        np.add.at(bins, part[use], f[use])
+        bins = comm.allreduce(bins)
+        start = comm.exscan(len(loc)) or 0
+        out[loc] = bins[start:start + len(loc)]
+        return out
 
     @property
     def mirror_copy(self) -> np.ndarray:
@@ -212,6 +328,7 @@ class ImageBoundaries:
             self._mirror_scatter.scatter(self._mirror_buf, hit, PETSc.InsertMode.ADD_VALUES,
                                          PETSc.ScatterMode.REVERSE)
             self.face_cells[bname] = np.flatnonzero(hit.getArray(readonly=True) > 0.0)
+            hit.destroy()
 
     def _lap_transpose(self, v: PETSc.Vec, out: PETSc.Vec):
         """out = (Σ_m W_mm)^T v: the isotropic Laplacian weights, transposed (collective)."""
@@ -230,6 +347,7 @@ class ImageBoundaries:
         p = self.p
         dv = p.global_vector(d)
         rho = p.global_vector()
+        tmp = None
         if self.ops.laplacian_only:
             self.ops.W[self.ops.components[0]].mult(dv, rho)
         else:
@@ -240,6 +358,9 @@ class ImageBoundaries:
                 rho.axpy(1.0, tmp)
         r = 2.0 * rho.getArray(readonly=True).copy()
         r[self.mirror] = 0.0
+        for v in (dv, rho, tmp):  # collective, like the products above
+            if v is not None:
+                v.destroy()
         return r
 
     def _image_exchange(self, st: State, held: np.ndarray) -> np.ndarray:
@@ -249,7 +370,10 @@ class ImageBoundaries:
         p = self.p
         vs = np.where(self.mirror, 0.0, p.volume)
         e = np.zeros(p.n_local)
-        v = [p.global_vector() for _ in range(2)]
+        if getattr(self, "_ie_vecs", None) is None:  # kept: every call is collective
+            # (a dropped petsc4py Vec is not freed until PETSc.garbage_cleanup)
+            self._ie_vecs = [p.global_vector() for _ in range(2)]
+        v = self._ie_vecs
         for c in self.ops.components:
             fac = 1.0 if c[0] == c[1] else 2.0
             kc = st.kr * self.ksat[:, c[0], c[1]]
@@ -428,6 +552,9 @@ class ImageBoundaries:
             return 0.0, 0.0, 0.0
         self._mirror(st, self._H)
         e = self._image_exchange(st, self.face_held)
+        # and the junction pairs whose partner is a held image (_setup_junctions)
+        e += np.where(self.face_held,
+                      self.junction_exchange(st, self.reflect | self.face_held | self.drain), 0.0)
         local = np.zeros(3)  # runoff, seepage_out, water in through held images
         for bname, cond, _idx in self.bc:
             f = self._fimg.get(bname)

@@ -452,7 +452,11 @@ class SeepageProblem(ImageBoundaries):
             total += 0.5 * fac * (kc * a.getArray(readonly=True) - kc * st.H * b.getArray(
                 readonly=True) + c_.getArray(readonly=True) - st.H * tmp.getArray(readonly=True))
         c = (p.volume * total)[free]
-        net, gross = self.comm.allreduce(np.array([c.sum(), np.abs(c).sum()]))
+        # pairs where a copy meets an odd image of these heads: booked here (junctions)
+        jx = self.junction_exchange(st, self.reflect | self.face_held | self.drain)
+        jx = jx[self.reflect | self.drain]
+        net, gross = self.comm.allreduce(np.array([c.sum() + jx.sum(),
+                                                   np.abs(c).sum() + np.abs(jx).sum()]))
         #: the magnitudes of the same exchange summed (in and out do not cancel)
         self.last_exchange_gross = float(gross)
         return float(net)
@@ -570,6 +574,9 @@ class SeepageProblem(ImageBoundaries):
                 gkH = self.gradient(kh, n)
                 gk = self.gradient(kv, n)
                 q[:, m] -= 0.5 * (kc * gH + gkH - st.H * gk)
+                kv.destroy()  # collective; a dropped Vec would wait for garbage_cleanup
+                kh.destroy()
+        H.destroy()
         return q
 
     def stable_dt(self, h: np.ndarray, cfl: float) -> float:

@@ -206,6 +206,9 @@ class ExplicitSolver:
             ts_.setTimeStep(dt)
             # the stop request is checked every CHECK_EVERY steps (a fixed, global schedule:
             # one allreduce per step would cost ~10 % of a small explicit step)
+            if step % CHECK_EVERY == 0:
+                # petsc4py frees a dropped Vec/Mat only here (collective, a global schedule)
+                PETSc.garbage_cleanup(self.comm)
             if (step > steps0 and step % CHECK_EVERY == 0 and t < t_end * (1 - 1e-12)
                     and interrupts.requested()):
                 rec.interrupt(t, hh, self._checkpoint(t, step, wall, state["next_out"]))

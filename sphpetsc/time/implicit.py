@@ -706,6 +706,8 @@ class ImplicitSolver:
                     linear += stats["lin"]
                     last_reason = stats["reason"]
                     pb.check_finite(h, steps, t)
+                    # petsc4py frees a dropped Vec/Mat only here (collective, every step)
+                    PETSc.garbage_cleanup(comm)
                     wall = wall_before + time.perf_counter() - wall0
                     while next_out < len(times) and t >= times[next_out] * (1 - 1e-12):
                         next_out += 1
