@@ -17,8 +17,17 @@ Boundary conditions (Section 4, Fig. 16):
 * base z = 0: impervious (4d).
 
 Initially hydrostatic below the linear trial line from (0, H1) to (5, H2), h = z_line(x) - z
-(Fig. 16). Implicit Newton to ``t_end`` days, by which the flow is steady (the run summary's
-water balance shows the inflow equal to the outflow).
+(Fig. 16). Implicit Newton to ``t_end`` days.
+
+Reference: ``bench/example3_fv.py``, an independent finite-volume solution of this dam
+(harmonic mean on the interface, 320 x 640 cells): Q = 17.5722 +- 6e-4 m^2/day, exit height
+2.401 +- 0.010 m (tests/data/reference/example3_fv.csv). Measured (lattice, images, Newton,
+t = 40 day, 1 rank): dx 0.25 m, 77 steps, 3.7 s, Q = 18.46 / 19.20 / 18.26 / 18.45 m^2/day at
+x = 1.25 / 2.0 / 3.0 / 3.75 m (+5.0 % at 1.25 m), exit 2.598 m; dx 0.5 m, 1,197 steps,
+199 s, Q +8 ... +14 % over the sections, exit 2.75 m. Not yet usable at the paper's
+0.125 m: Newton stalls on the retention curve's kink at saturation (g_n < 2) and the step
+falls to ~1e-5 day near t = 0.7 day (720 of 1,888 steps rejected; tagged faces and
+modified Picard do the same), the step-control problem of issue 13.
 
 Particles (``--particles``): a square lattice of cell centres at ``dx`` (0.125 m: 40 x 80 =
 3,200 soil particles; the paper's 41 x 81 = 3,321 count the particles it puts *on* the
