@@ -44,7 +44,11 @@ rotated      66.4           68.6              4.09 / 0.41          273      8 s
 
 No water leaves by 120 min in either solution; the balance closes to 1e-12. The isotropic
 error falls with dx (1.77 / 0.76 / 0.36 kPa at 0.04 / 0.02 / 0.01 m); the rotated one does
-not (3.9 / 4.1 / 4.1 kPa, worst next to the impervious left wall: docs/examples.md).
+not (3.9 / 4.1 / 4.1 kPa, worst next to the impervious left wall): with k_xz != 0 the
+truncated operator at a bare wall does not impose the co-normal no-flow condition
+(K grad H) . n = 0. For a linear head that satisfies it, the operator still puts 3.6e-2 of
+the along-wall flux through the wall, at every spacing (docs/examples.md;
+tests/test_boundaries.py::test_impervious_wall_imposes_the_conormal_no_flow).
 
 Run::
 

@@ -533,3 +533,51 @@ def test_dropped_petsc_objects_are_freed_during_a_run():
     grown = rss_mib() - r0
     assert s["steps"] > 800, s["steps"]
     assert grown < 15.0, f"resident set grew by {grown:.1f} MiB over {s['steps']} steps"
+
+
+def _wall_flux(k, layers, dx):
+    """The flux the SPH operator puts through the impervious left face of a unit box for the
+    linear head H = a . x with (K a) . n = 0 there (a = (-k_xz, k_xx)): zero for a scheme
+    that imposes the no-flow condition of an anisotropic soil. Per unit face length,
+    relative to |K a| (the flux along the face)."""
+    from sphpetsc.problem import SeepageProblem
+
+    sc = DomainScene(domain=Domain.rectangle(0.0, 0.0, 1.0, 1.0), particles=Lattice(spacing=dx),
+                     boundaries={}, gravity=False,
+                     layers={s: layers for s in ("left", "right", "top", "bottom")} if layers
+                     else {}, initial=lambda x: np.zeros(len(x)), output_times=[1.0])
+    sc.set_material("domain", Material(soil=None, k_sat=k, porosity=0.3, storage=1.0))
+    pb = SeepageProblem(sc)
+    K, x = pb.ksat[0], pb.p.x
+    a = np.array([-K[0, 1], K[0, 0]])
+    st = pb.state(x @ a)
+    out = pb.p.global_vector()
+    pb.divergence(st, out)
+    strip = ~pb.mirror & (x[:, 0] < 0.25) & (x[:, 1] > 0.3) & (x[:, 1] < 0.7)
+    return float((out.getArray()[strip] * pb.p.volume[strip]).sum() / 0.4
+                 / np.linalg.norm(K @ a))
+
+
+ROTATED_WALL = ("rotated tensor (k_x = 0.4 k_z at 30 deg): the truncated operator at the wall "
+                "imposes a flux of 3.6e-2 |K a| per unit length (normal images: 3.4e-1) for a "
+                "head with (K grad H) . n = 0, the same at dx 0.1 / 0.05 / 0.025; the cause of "
+                "Example 6's rotated soil not converging (docs/examples.md, issue 11)")
+
+
+@pytest.mark.parametrize("k, layers", [
+    pytest.param((1.0, 1.0, 30.0), None, id="isotropic-bare"),
+    pytest.param((0.4, 1.0, 0.0), None, id="aligned-bare"),
+    pytest.param((0.4, 1.0, 0.0), "reflected", id="aligned-images"),
+    pytest.param((0.4, 1.0, 30.0), None, id="rotated-bare",
+                 marks=pytest.mark.xfail(strict=True, reason=ROTATED_WALL)),
+    pytest.param((0.4, 1.0, 30.0), "reflected", id="rotated-images",
+                 marks=pytest.mark.xfail(strict=True, reason=ROTATED_WALL)),
+])
+def test_impervious_wall_imposes_the_conormal_no_flow(k, layers):
+    """An impervious face must carry no water for a head whose co-normal flux
+    (K grad H) . n vanishes on it; for an isotropic or axis-aligned K that is dH/dn = 0."""
+    from sphpetsc.scene.materials import permeability_tensor
+
+    K = permeability_tensor(*k)
+    for dx in (0.1, 0.05):
+        assert abs(_wall_flux(K, layers, dx)) < 1e-10
