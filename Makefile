@@ -70,8 +70,10 @@ bench:
 	$(PY) bench/steady_direct.py
 	$(PY) bench/example3_study.py
 
-# Fig. 15 and the paper's Examples 4, 5 and 6 run, compared with their FE references and drawn
-# (about 12 minutes on 2 cores): docs/examples.md, docs/img/ex5_*.png, ex6_*.png, fig15.png
+# Fig. 15 and the paper's Examples 3-6 run, compared with their FV/FE references and drawn
+# (about 65 minutes on 1 core from scratch, 37 of them the explicit Example 3 run; with
+# `--runs DIR --reuse` it redraws from completed runs in under a minute): docs/examples.md,
+# docs/img/ex3_*.png, ex4_*.png, ex5_*.png, ex6_*.png, fig15.png
 examples:
 	$(PY) bench/examples.py
 

@@ -1,10 +1,18 @@
 #!/usr/bin/env python
-"""docs/examples.md: the paper's Examples 5 and 6 run, measured and drawn (``make examples``).
+"""docs/examples.md: the paper's Fig. 15 and Examples 3-6 run, measured and drawn (``make examples``).
 
 Every run goes through the command line a user types (``python -m sphpetsc cases/<case>.py
 -o DIR ...``), and is read back from its output directory; the figures go to docs/img/.
 Independent references, where they exist, are read from tests/data/reference/ (written by
 bench/embankment_fe.py and bench/rainfall_slope_fe.py, which do not import sphpetsc).
+
+Example 3 (cases/nonhomogeneous_dam.py): lattice 0.25 / 0.125 / 0.0625 m, a WVT set, the
+paper's tagged layout and the steady solve at 0.125 m against bench/example3_fv.py's FV
+reference: discharge on both sides of the interface, exit height, the phreatic line at the
+reference's 21 abscissae; explicit against implicit at 0.5 m.
+
+Example 4 (cases/trapezoid_dam.py): lattice 0.6 ... 0.075 m and WVT sets against
+bench/trapezoid_fe.py: discharge, exit point (z and along the slope), phreatic line.
 
 Example 6 (cases/rainfall_slope.py): the three soils at the paper's 0.02 m lattice, pore
 pressure at the 15 monitoring points against the FE reference, S_r maps at 40, 65, 74 and 120
@@ -19,7 +27,7 @@ through the core, balance, steps, wall time; the paper's scheme against a conser
 
 Usage::
 
-    python bench/examples.py [--only ex5,ex6] [--runs /tmp/sphpetsc-examples] [--reuse]
+    python bench/examples.py [--only fig15,ex3,ex4,ex5,ex6] [--runs /tmp/sphpetsc-examples] [--reuse]
 """
 
 from __future__ import annotations
@@ -119,7 +127,7 @@ def ex6_metrics(r, dx):
                 seepage=first(seep > 0), rain=bal[-1]["flux_in"], out=bal[-1]["seepage_out"],
                 storage=bal[-1]["storage_change"], balance=r.summary["water_balance_error"],
                 steps=r.summary["steps"], rejected=r.summary["rejected_steps"],
-                snes=r.summary["nonlinear_iterations"], wall=r.summary["wall_time"],
+                snes=r.summary.get("nonlinear_iterations", 0), wall=r.summary["wall_time"],
                 n=r.summary["n_particles"], x=x, dx=dx)
 
 
@@ -135,6 +143,40 @@ def ex6_reference(variant):
     if js.is_file():
         summary = json.loads(js.read_text()).get(variant, {})
     return dict(t=t, p=p, summary=summary)
+
+
+def ex6_wall_flux(dx):
+    """The water the SPH operator of the rotated tank (lattice ``dx``, no particles beyond
+    the walls) puts through the left wall for H = a . x with (K a) . n = 0 there: per metre
+    of wall (0.2 < z < 0.6 m), relative to |K a|. Zero for a wall that imposes the
+    co-normal no-flow condition."""
+    import petsc4py
+    petsc4py.init([sys.argv[0]])
+    import rainfall_slope as M
+    from sphpetsc.problem import SeepageProblem
+
+    pb = SeepageProblem(M.scene(variant="rotated", dx=dx))
+    K, x = pb.ksat[0], pb.p.x
+    a = np.array([-K[0, 1], K[0, 0]])
+    st = pb.state(10.0 + x @ a - pb.gravity_z)  # saturated everywhere: k_r = 1
+    out = pb.p.global_vector()
+    pb.divergence(st, out)
+    strip = (x[:, 0] < 0.1) & (x[:, 1] > 0.2) & (x[:, 1] < 0.6)
+    return float(abs((out.getArray()[strip] * pb.p.volume[strip]).sum()) / 0.4
+                 / np.linalg.norm(K @ a))
+
+
+def saturated_dt(case, cfl=0.1, scheme="lian2021", **scene_kw):
+    """Eq. (66)'s explicit step (``-seepage_cfl`` ``cfl``) for the saturated soil of a case's
+    scene: the step the explicit integrator is held to wherever the soil is saturated."""
+    import importlib
+
+    import petsc4py
+    petsc4py.init([sys.argv[0]])
+    from sphpetsc.problem import SeepageProblem
+
+    pb = SeepageProblem(importlib.import_module(case).scene(**scene_kw), scheme=scheme)
+    return pb.stable_dt(np.full(pb.p.n_local, 0.01), cfl)
 
 
 def compare(m, ref):
@@ -235,14 +277,53 @@ def ex6(runs: Path, reuse: bool, lines: list[str]):
               "stays near 4 kPa at No. 1 (0.10 m from the impervious left wall, near the base) "
               "while the isotropic soil converges (" + ", ".join(
                   f"{compare(refine[dx], refs['isotropic'])[0]:.2f}" for dx in (0.04, 0.02, 0.01))
-              + " kPa at 0.04, 0.02, 0.01 m). With k_xz != 0 the no-flow condition at a wall "
-              "is on the co-normal flux (K grad H) . n, which couples the tangential gradient; "
-              "the SPH operator at a wall without boundary particles closes the flux pairwise "
-              "(the balance is exact) but does not impose that condition. Our hypothesis, not "
-              "yet tested: mirror particles carrying the co-normal condition at impervious "
-              "walls would remove it (issue 11)."]
+              + " kPa at 0.04, 0.02, 0.01 m). The cause is the impervious wall: with "
+              "k_xz != 0 the no-flow condition is on the co-normal flux, (K grad H) . n = 0, "
+              "and the SPH operator, truncated at a wall without particles beyond it, imposes "
+              "another one. Applied to the linear head H = a . x with a = (-k_xz, k_xx), whose "
+              "co-normal flux through the left wall is zero, the operator of the rotated tank "
+              "puts water through that wall (the divergence summed over the particles within "
+              "their support of it, x < 0.1 m, 0.2 < z < 0.6 m, per metre of wall, relative "
+              "to |K a|, the flux along the wall): " + ", ".join(
+                  f"{ex6_wall_flux(dx):.2e}" for dx in (0.04, 0.02, 0.01))
+              + " at 0.04, 0.02, 0.01 m, not falling with dx; isotropic and axis-aligned soils "
+              "give round-off (tests/test_boundaries.py::"
+              "test_impervious_wall_imposes_the_conormal_no_flow, which also shows that even "
+              "normal images make it ten times worse). A wall that imposes the co-normal "
+              "condition and keeps the pair fluxes conservative is issue 11's."]
     d1 = float(np.abs(two["p"] - res["isotropic"]["p"]).max())
     L += ["", f"1 against 2 ranks: probe pressures differ by at most {d1:.1e} kPa.", ""]
+    # the paper's explicit leap-frog against implicit Newton, both to 80 min (isotropic): past
+    # the front's arrival at the base, before the first particle saturates
+    t80 = ["--t-end", "80", "--n-out", "80"]
+    expl = {c: ex6_metrics(run_case("rainfall_slope.py", runs / f"ex6_explicit_80_cfl{c:g}",
+                                    [*t80, "-seepage_integrator", "explicit", "-seepage_cfl",
+                                     f"{c:g}"], reuse), 0.02) for c in (0.1, 0.01)}
+    impl = ex6_metrics(run_case("rainfall_slope.py", runs / "ex6_implicit_80", t80, reuse), 0.02)
+    dt_sat = saturated_dt("rainfall_slope", variant="isotropic", dx=0.02)
+    L += ["Explicit leap-frog against implicit Newton (isotropic, 0.02 m lattice), both to 80 "
+          "min (the front reaches the base at about 61 min; the first particle saturates at "
+          f"about {res['isotropic']['saturated']:g} min):", "",
+          "| integrator | max abs(p - p_FE) [kPa] | RMS [kPa] | front [min] | balance | steps | "
+          "wall |", "|---|---:|---:|---:|---:|---:|---:|"]
+    for name, m in [(f"explicit, -seepage_cfl {c:g}", e) for c, e in expl.items()] + [
+            ("implicit (Newton, default)", impl)]:
+        mx, rms, _ = compare(m, ref) if ref is not None else (float("nan"),) * 3
+        L.append(f"| {name} | {mx:.3f} | {rms:.3f} | {m['front']:.1f} | {m['balance']:.1e} | "
+                 f"{m['steps']:,} | {m['wall']:.1f} s |")
+    e1 = expl[0.01]
+    L += ["", f"Wall-time ratio explicit / implicit to the same answer: {e1['wall'] / impl['wall']:.1f} "
+          f"at -seepage_cfl 0.01 (the default CFL is {expl[0.1]['wall'] / impl['wall']:.1f} times "
+          f"the implicit wall time but its balance error is {expl[0.1]['balance']:.1e}: the "
+          "explicit h-form update conserves water to O(dt), and the run says so). Past 80 min "
+          "the explicit step collapses: once a particle saturates its storage is the "
+          f"compressibility alone, and eq. (66) gives dt = {dt_sat:.2e} min at the default CFL "
+          f"for the saturated soil: {(120.0 - res['isotropic']['saturated']) / dt_sat:,.0f} more "
+          "steps from the first saturation to 120 min, about "
+          f"{(120.0 - res['isotropic']['saturated']) / dt_sat / (expl[0.1]['steps'] / expl[0.1]['wall']) / 3600:.1f} "
+          "hours at the default-CFL run's steps per second (an estimate, not a run), where the "
+          f"implicit run takes {res['isotropic']['steps']} steps in "
+          f"{res['isotropic']['wall']:.1f} s to 120 min.", ""]
     # figures: probes and S_r maps
     fig, axs = plt.subplots(3, 3, figsize=(13, 10), sharex=True, sharey=True)
     groups = [range(0, 5), range(5, 10), range(10, 15)]
@@ -526,8 +607,232 @@ def ex5(runs: Path, reuse: bool, lines: list[str]):
     fig.tight_layout()
     fig.savefig(IMG / "ex5_phreatic.png", dpi=90)
     plt.close(fig)
-    L += ["![phreatic](img/ex5_phreatic.png)", ""]
+    L += ["![phreatic](img/ex5_phreatic.png)", "",
+          "Phreatic line from the dry start (Fig. 22, 7,822 particles, z [m] of the highest "
+          "h = 0 crossing; blank: the column has none below the surface, as under the reservoir, "
+          "saturated to the surface; initially h = -z, so the line starts at the base):", "",
+          "| x [m] | " + " | ".join(f"t = {t:.3g} s" for t in pick) + " |",
+          "|---:|" + "---:|" * len(pick)]
+    for xv in (250.0, 300.0, 340.0, 380.0, 400.0, 425.0, 450.0, 475.0, 500.0, 600.0, 700.0):
+        k = list(fine["xs"]).index(xv)
+        L.append(f"| {xv:g} | " + " | ".join(
+            "" if not np.isfinite(fine["lines"][t][k]) else f"{fine['lines'][t][k]:.2f}"
+            for t in pick) + " |")
+    L.append("")
+    # the paper's explicit leap-frog against implicit Newton on 2,206 particles, both to 2,000 s
+    # of the dry start (to steady state the explicit march is out of reach: see below)
+    t2k = ["--scale", "0.2820", "--t-end", "2000", "-seepage_scheme", "espanol-revenga"]
+    ex_r = run_case("embankment_dam.py", runs / "ex5_explicit_2000", [*t2k, "-seepage_integrator",
+                                                                       "explicit"], reuse)
+    im_r = run_case("embankment_dam.py", runs / "ex5_implicit_2000", t2k, reuse)
+    it_r = run_case("embankment_dam.py", runs / "ex5_implicit_2000_rtol1e-3",
+                    [*t2k, "-seepage_rtol", "1e-3"], reuse)
+    xs_e = np.arange(200.0, 751.0, 5.0)
+    runs_e = {"explicit": ex_r, "implicit (Newton, default -seepage_rtol 1e-2)": im_r,
+              "implicit (Newton, -seepage_rtol 1e-3)": it_r}
+    hh = {k: r.field("h", r.times[-1]) for k, r in runs_e.items()}
+    ll = {k: phreatic_line(r.points, hh[k], x=xs_e, nz=800)[1] for k, r in runs_e.items()}
+    dt_sat = saturated_dt("embankment_dam", scheme="espanol-revenga", scale=0.2820)
+    se, si, st_ = ex_r.summary, im_r.summary, it_r.summary
+    rate = se["steps"] / se["wall_time"]
+    L += ["Explicit leap-frog (default CFL) against implicit Newton, 2,206 particles, both to "
+          "2,000 s of the dry start (differences to the explicit run; head range 0-188 m):", "",
+          "| integrator | max abs(h - h_explicit) [m] | phreatic line: largest difference "
+          "[m] | balance | steps | wall |", "|---|---:|---:|---:|---:|---:|"]
+    for k, r in runs_e.items():
+        s_ = r.summary
+        L.append(f"| {k} | {np.abs(hh[k] - hh['explicit']).max():.3f} | "
+                 f"{np.nanmax(np.abs(ll[k] - ll['explicit'])):.3f} | "
+                 f"{s_['water_balance_error']:.1e} | {s_['steps']:,} | {s_['wall_time']:.1f} s |")
+    L += ["", f"The default implicit run differs from the explicit one by up to "
+          f"{np.abs(hh['implicit (Newton, default -seepage_rtol 1e-2)'] - hh['explicit']).max():.1f} m "
+          "of head at the wetting fronts (its time-error control allows 1 % of the head range "
+          "per step); at -seepage_rtol 1e-3 the difference is "
+          f"{np.abs(hh['implicit (Newton, -seepage_rtol 1e-3)'] - hh['explicit']).max():.1f} m. "
+          f"Wall-time ratio explicit / implicit to 2,000 s: {se['wall_time'] / si['wall_time']:.1f} "
+          f"against the default, {se['wall_time'] / st_['wall_time']:.1f} against rtol 1e-3. "
+          "To the steady state at 2e6 s the explicit march is out of reach: "
+          f"eq. (66) gives dt = {dt_sat:.2e} s for the saturated shell and foundation at the "
+          f"default CFL, {2e6 / dt_sat:.1e} steps, which at this run's {rate:,.0f} steps per "
+          f"second is {2e6 / dt_sat / rate / 3600:.0f} hours of wall time (an estimate, not a "
+          f"run), against {coarse['wall']:.0f} s for the implicit march (table above).", ""]
     return res
+
+
+# ---- Example 3 -------------------------------------------------------------------------------
+EX3_SECTIONS = (1.25, 2.0, 3.0, 3.75)  # m: two sections in each column
+EX3_XS = np.linspace(0.0, 5.0, 21)  # the 21 phreatic-line abscissae of the FV reference
+
+
+def ex3_metrics(r, dx):
+    """Discharge through the four sections, exit height on x = 5, the phreatic line at the
+    21 abscissae (x = 0 and 5 extrapolated linearly from the two outermost particle
+    columns, as the FV reference does), balance and cost of an Example-3 run. The output
+    also holds the mirror images outside the dam; they are dropped here."""
+    from sphpetsc.analysis.postprocess import seepage_exit_height
+
+    t = r.times[-1]
+    x = r.points
+    soil = (x[:, 0] > 0) & (x[:, 0] < 5.0) & (x[:, 1] > 0) & (x[:, 1] < 10.0)
+    x, V = x[soil], r.volumes[soil]
+    h, q = r.field("h", t)[soil], r.field("q", t)[soil]
+    Q = {xs: discharge_through_section(x, q, V, x=xs) for xs in EX3_SECTIONS}
+    lo, hi = x[:, 0].min(), x[:, 0].max()
+    inner = EX3_XS[(EX3_XS >= lo) & (EX3_XS <= hi)]
+    _, zin = phreatic_line(x, h, x=np.r_[lo, lo + dx, inner, hi - dx, hi])
+    z = np.interp(EX3_XS, inner, zin[2:-2])
+    z[EX3_XS < lo] = zin[0] + (zin[0] - zin[1]) / dx * (lo - EX3_XS[EX3_XS < lo])
+    z[EX3_XS > hi] = zin[-1] + (zin[-1] - zin[-2]) / dx * (EX3_XS[EX3_XS > hi] - hi)
+    s = r.summary
+    return dict(Q=Q, exit=float(seepage_exit_height(x, h, x_face=5.0, tol=0.75 * dx)),
+                line=z, n=int(soil.sum()), steps=s["steps"], rejected=s["rejected_steps"],
+                unsettled=sum((s.get("unsettled_steps") or {}).values()),
+                snes=s.get("nonlinear_iterations", 0), wall=s["wall_time"],
+                balance=s["water_balance_error"], rate=s.get("storage_rate_rel"),
+                x=x, h=h, dx=dx)
+
+
+def ex3(runs: Path, reuse: bool, lines: list[str]):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    print("Example 3", flush=True)
+    ref, ref_line = read_reference("example3_fv.csv")
+    q_ref, z_ref = ref["Q_up"][0], ref["z_exit_bracket"][0]
+    fv = np.array([ref_line[float(xv)][0] for xv in EX3_XS])
+    common = ["--t-end", "40", "--n-out", "4"]
+    rows = {}
+    for dx in (0.25, 0.125, 0.0625):
+        rows[f"lattice {dx:g}"] = ex3_metrics(run_case(
+            "nonhomogeneous_dam.py", runs / f"ex3_lat_{dx:g}", ["--dx", f"{dx:g}", *common],
+            reuse), dx)
+    rows["WVT 0.125"] = ex3_metrics(run_case(
+        "nonhomogeneous_dam.py", runs / "ex3_wvt_0.125",
+        ["--particles", "voronoi", "--dx", "0.125", *common], reuse), 0.125)
+    rows["lattice 0.125, tagged (paper's layout)"] = ex3_metrics(run_case(
+        "nonhomogeneous_dam.py", runs / "ex3_tagged_0.125",
+        ["--boundary", "tagged", "--dx", "0.125", *common], reuse), 0.125)
+    rows["lattice 0.125, steady solve"] = ex3_metrics(run_case(
+        "nonhomogeneous_dam.py", runs / "ex3_steady_0.125",
+        ["--dx", "0.125", *common, "-seepage_steady"], reuse), 0.125)
+    # the paper's explicit leap-frog against implicit Newton, both to 40 days at dx 0.5 (the
+    # explicit step, C dx^2 / k, makes finer spacings hours long)
+    exp = ex3_metrics(run_case("nonhomogeneous_dam.py", runs / "ex3_explicit_0.5",
+                               ["--dx", "0.5", *common, "-seepage_integrator", "explicit"],
+                               reuse), 0.5)
+    imp = ex3_metrics(run_case("nonhomogeneous_dam.py", runs / "ex3_implicit_0.5",
+                               ["--dx", "0.5", *common], reuse), 0.5)
+    dts = {dx: saturated_dt("nonhomogeneous_dam", dx=dx) for dx in (0.5, 0.25, 0.125)}
+    L = lines
+    L += ["## Example 3: a non-homogeneous rectangular dam (cases/nonhomogeneous_dam.py)", "",
+          "The 5 x 10 m dam of issue 12: k_sat = 1 m/day for x < 2.5 m, 10 m/day beyond, Table 1 "
+          "Examples 2/3 soil (k_r smoothed below 1 mm of suction, docs/nonlinear.md), H1 = 10 m "
+          "upstream, H2 = 2 m downstream with a seepage face above it and on the crest, "
+          "impervious base, initially hydrostatic below the linear trial line; implicit Newton "
+          "+ backward Euler with the default time-error control to 40 days, the arithmetic mean "
+          "of eq. (57) across the interface (the paper's). Conditions at the faces through "
+          "mirror images, except the row marked tagged (the paper's layout: on the first row "
+          "of particles). Reference: bench/example3_fv.py (cell-centred FV to 320 x 640 cells, "
+          f"harmonic interface faces): Q = {q_ref:.4f} +- {ref['Q_up'][1]:.1e} m²/day, exit "
+          f"z = {z_ref:.3f} +- {ref['z_exit_bracket'][1]:.3f} m. Lattice 0.125 m: 3,200 soil "
+          "particles (the paper's 41 x 81 = 3,321 count the particles it puts on the faces).", "",
+          "| set | N | Q at x = 1.25 / 2 / 3 / 3.75 m [m²/day] | left / right: differ by | "
+          "Q error at 1.25 / 3.75 m | exit z [m] | exit error [m] | phreatic line: largest "
+          "error: all / 0.5 m or more from the interface [m] | balance | storage rate | steps "
+          "(rejected) | SNES | wall |",
+          "|---|---:|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for name, m in rows.items():
+        Qs = " / ".join(f"{m['Q'][k]:.3f}" for k in EX3_SECTIONS)
+        left, right = 0.5 * (m["Q"][1.25] + m["Q"][2.0]), 0.5 * (m["Q"][3.0] + m["Q"][3.75])
+        m["lr"] = right / left - 1
+        m["line_err"] = float(np.nanmax(np.abs(m["line"] - fv)))
+        far = np.abs(EX3_XS - 2.5) >= 0.5
+        m["line_err_far"] = float(np.nanmax(np.abs(m["line"] - fv)[far]))
+        L.append(f"| {name} | {m['n']:,} | {Qs} | {100 * m['lr']:+.2f} % | "
+                 f"{100 * (m['Q'][1.25] / q_ref - 1):+.2f} / {100 * (m['Q'][3.75] / q_ref - 1):+.2f} % | "
+                 f"{m['exit']:.3f} | {m['exit'] - z_ref:+.3f} | {m['line_err']:.3f} / "
+                 f"{m['line_err_far']:.3f} | "
+                 f"{m['balance']:.1e} | {m['rate']:.1e} | {m['steps']} ({m['rejected']}) | "
+                 f"{m['snes']:,} | {m['wall']:.1f} s |")
+    lat = [rows[f"lattice {dx:g}"] for dx in (0.25, 0.125, 0.0625)]
+    eq = [abs(m["Q"][1.25] / q_ref - 1) for m in lat]
+    ez = [abs(m["exit"] - z_ref) for m in lat]
+    el = [m["line_err"] for m in lat]
+    elf = [m["line_err_far"] for m in lat]
+    dq = [abs(lat[i + 1]["Q"][1.25] - lat[i]["Q"][1.25]) for i in range(2)]
+
+    def orders(e):
+        return ", ".join(f"{np.log(e[i] / e[i + 1]) / np.log(2.0):.2f}" for i in range(len(e) - 1))
+
+    L += ["", "Left / right: the mean of the two sections in the right column over the mean of "
+          "the two in the left one, minus 1 (the scheme is conservative, so at steady state they "
+          "differ only by the storage still changing and by the eq. (60) post-processing, whose "
+          "gradient is smeared over a kernel support across the interface). Observed orders on "
+          f"the lattice (0.25 -> 0.125 -> 0.0625 m): discharge error at 1.25 m {orders(eq)}; "
+          f"between levels the discharge changes by {dq[0]:.3f} then {dq[1]:.3f} m²/day "
+          f"(order {np.log(dq[0] / dq[1]) / np.log(2.0):.2f}); exit height {orders(ez)}; "
+          f"phreatic line (largest error) {orders(el)}, 0.5 m or more from the interface "
+          f"{orders(elf)}. First order: the arithmetic mean of "
+          "eq. (57) smears the 1:10 interface over the kernel support (the homogeneous Muskat "
+          "dam with the same boundaries is within 0.4 % in Q at every spacing, "
+          "docs/muskat-reflected.md; the harmonic interface mean, docs/interfaces.md, "
+          "removes most of it). The refinement study to 0.0625 m with rejected steps and Newton "
+          "counts: docs/example3.md.", "",
+          "Phreatic line z(x) [m] (highest h = 0 crossing; x = 0 and 5 m extrapolated from the two "
+          "outermost particle columns; blank where the column is saturated to the crest; the FV "
+          "value at x = 2.5 m is the mean of its one-sided extrapolations to the interface, where "
+          "the line drops by about 3 m within a few cells):", "",
+          "| x [m] | " + " | ".join(rows) + " | FV |", "|---:|" + "---:|" * (len(rows) + 1)]
+    for k, xv in enumerate(EX3_XS):
+        L.append(f"| {xv:.2f} | " + " | ".join(
+            f"{m['line'][k]:.3f}" if np.isfinite(m["line"][k]) else "" for m in rows.values())
+                 + f" | {fv[k]:.3f} |")
+    L += ["", "Explicit leap-frog (default CFL) against implicit Newton, dx 0.5 m (200 soil "
+          "particles), both to 40 days:", "",
+          "| integrator | Q at 1.25 / 3.75 m | exit z [m] | phreatic line: largest difference "
+          "[m] | balance | steps (rejected) | wall |", "|---|---|---:|---:|---:|---:|---:|"]
+    for name, m in (("explicit", exp), ("implicit (Newton)", imp)):
+        L.append(f"| {name} | {m['Q'][1.25]:.3f} / {m['Q'][3.75]:.3f} | {m['exit']:.3f} | "
+                 f"{np.nanmax(np.abs(m['line'] - imp['line'])):.3f} | {m['balance']:.1e} | "
+                 f"{m['steps']:,} ({m['rejected']}) | {m['wall']:.1f} s |")
+    L += ["", f"Wall-time ratio explicit / implicit: {exp['wall'] / imp['wall']:.0f}; discharge at "
+          f"1.25 m differs by {100 * abs(exp['Q'][1.25] / imp['Q'][1.25] - 1):.2f} %. At dx 0.5 m "
+          f"the implicit march is at its worst: {imp['unsettled']} of its steps kept a "
+          "seepage-face active set that cycled (one image row switching at a time, "
+          "docs/nonlinear.md), which costs it rejected steps; at dx 0.25 m it takes "
+          f"{rows['lattice 0.25']['steps']} steps. The explicit step is C dx² / k-bound "
+          f"(eq. 66 for the saturated dam: {dts[0.5]:.1e} day at 0.5 m, {dts[0.25]:.1e} at "
+          f"0.25 m, {dts[0.125]:.1e} at 0.125 m): at the paper's 0.125 m the explicit march to "
+          f"40 days would be about {40.0 / dts[0.125] / 1e6:.1f} million steps.", ""]
+    # figure: the h field of the finest lattice with every set's phreatic line, and the errors
+    fine = rows["lattice 0.0625"]
+    fig, axs = plt.subplots(1, 2, figsize=(11, 6), gridspec_kw=dict(width_ratios=[1, 1.3]))
+    sc = axs[0].scatter(fine["x"][:, 0], fine["x"][:, 1], c=fine["h"], s=2, cmap="RdBu",
+                        vmin=-8, vmax=8)
+    fig.colorbar(sc, ax=axs[0], label="h [m]")
+    axs[0].plot(EX3_XS, fv, "k-", lw=2, label="FV reference")
+    for name, m in rows.items():
+        axs[0].plot(EX3_XS, m["line"], "--", lw=1, label=name)
+        axs[1].plot(EX3_XS, m["line"] - fv, "-o", ms=3, label=name)
+    axs[0].axvline(2.5, color="k", lw=0.5)
+    axs[0].set_aspect("equal")
+    axs[0].set_xlim(0, 5)
+    axs[0].set_ylim(0, 10)
+    axs[0].set_title("h at 40 days, lattice 0.0625 m; phreatic lines")
+    axs[0].legend(fontsize=6, loc="lower left")
+    axs[1].axhline(0, color="k", lw=0.5)
+    axs[1].axvline(2.5, color="k", lw=0.5)
+    axs[1].set_xlabel("x [m]")
+    axs[1].set_ylabel("z_SPH - z_FV [m]")
+    axs[1].set_title("phreatic line against the FV reference")
+    axs[1].legend(fontsize=7)
+    axs[1].grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(IMG / "ex3_phreatic.png", dpi=90)
+    plt.close(fig)
+    L += ["![phreatic](img/ex3_phreatic.png)", ""]
+    return rows
 
 
 # ---- Example 4 -------------------------------------------------------------------------------
@@ -540,7 +845,9 @@ def ex4_metrics(r, dx):
     Q = {xs: discharge_through_section(x, q, V, x=xs) for xs in (9.0, 12.0, 15.0)}
     s = r.summary
     z_exit = highest_wet_on_slope(x, h, V, M.OUTLINE[1], M.OUTLINE[2], z_min=M.H2, h_wet=-1e-4)
-    return dict(Q=Q, z_exit=z_exit,
+    _, line = read_reference("trapezoid_fe.csv")
+    xs = np.array(sorted(line))
+    return dict(Q=Q, z_exit=z_exit, xs=xs, line=phreatic_line(x, h, x=xs)[1], x=x, h=h,
                 n=s["n_particles"], steps=s["steps"], wall=s["wall_time"],
                 balance=s["water_balance_error"], dx=dx)
 
@@ -558,7 +865,7 @@ def read_reference(name):
             continue
         a = row.split(",")
         if table:
-            line[float(a[0])] = tuple(float(v) for v in a[1:])
+            line[float(a[0])] = tuple(float(v) if v else float("nan") for v in a[1:])
         else:
             vals[a[0]] = (float(a[1]), float(a[2]))
     return vals, line
@@ -576,8 +883,15 @@ def highest_wet_on_slope(x, h, V, a, b, *, z_min=-np.inf, h_wet=-1e-3):
 
 def ex4(runs: Path, reuse: bool, lines: list[str]):
     print("Example 4", flush=True)
-    ref, _ = read_reference("trapezoid_fe.csv")
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import trapezoid_dam as M
+
+    ref, ref_line = read_reference("trapezoid_fe.csv")
     q_ref, z_ref = ref["Q"][0], ref["z_exit"][0]
+    fe_x = np.array(sorted(ref_line))
+    fe_z = np.array([ref_line[v][0] for v in fe_x])
     rows = {}
     for dx in (0.6, 0.3, 0.15, 0.075):
         rows[f"lattice {dx:g}"] = ex4_metrics(run_case(
@@ -600,15 +914,21 @@ def ex4(runs: Path, reuse: bool, lines: list[str]):
           "seepage faces on the rest of both slopes and the crest, Table 1 Example 4 soil; tagged "
           "faces, Newton to 300 days. Reference: bench/trapezoid_fe.py (P1 FE to Nz = 1280): "
           f"Q = {q_ref:.5f} +- {ref['Q'][1]:.1e} m²/day, exit z = {z_ref:.4f} +- "
-          f"{ref['z_exit'][1]:.4f} m. Exit here = the highest wet particle (h >= -1e-4 m) "
-          "within 0.75 sqrt(V) of the downstream slope.", "",
-          "| set | N | Q at x = 9 / 12 / 15 m [m²/day] | Q error at 12 m | exit z [m] | exit error "
-          "[m] | balance | steps | wall |", "|---|---:|---|---:|---:|---:|---:|---:|---:|"]
+          f"{ref['z_exit'][1]:.4f} m (s = {ref['s_exit'][0]:.4f} m along the slope from the "
+          "toe). Exit here = the highest wet particle (h >= -1e-4 m) "
+          "within 0.75 sqrt(V) of the downstream slope; phreatic line = the highest h = 0 "
+          f"crossing on the verticals x = {fe_x[0]:g} ... {fe_x[-1]:g} m of the reference.", "",
+          "| set | N | Q at x = 9 / 12 / 15 m [m²/day] | Q error at 12 m | exit z / s along "
+          "the slope [m] | exit error in z [m] | phreatic line: largest / mean error [m] | "
+          "balance | steps | wall |", "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
     for name, m in rows.items():
         Qs = " / ".join(f"{m['Q'][k]:.4f}" for k in (9.0, 12.0, 15.0))
+        d = m["line"] - fe_z
+        m["line_err"] = float(np.nanmax(np.abs(d)))
         L.append(f"| {name} | {m['n']:,} | {Qs} | {100 * (m['Q'][12.0] / q_ref - 1):+.2f} % | "
-                 f"{m['z_exit']:.3f} | {m['z_exit'] - z_ref:+.3f} | {m['balance']:.1e} | "
-                 f"{m['steps']} | {m['wall']:.1f} s |")
+                 f"{m['z_exit']:.3f} / {np.sqrt(2.0) * m['z_exit']:.3f} | "
+                 f"{m['z_exit'] - z_ref:+.3f} | {m['line_err']:.3f} / {np.nanmean(d):+.3f} | "
+                 f"{m['balance']:.1e} | {m['steps']} | {m['wall']:.1f} s |")
     e = [abs(rows[f"lattice {dx:g}"]["Q"][12.0] / q_ref - 1) for dx in (0.6, 0.3, 0.15, 0.075)]
     orders = [np.log(e[i] / e[i + 1]) / np.log(2.0) if e[i + 1] > 0 else float("nan")
               for i in range(3)]
@@ -620,7 +940,11 @@ def ex4(runs: Path, reuse: bool, lines: list[str]):
               "the slopes at each spacing), so it gives no order; it stays within "
               f"{100 * min(e):.2f}-{100 * max(e):.2f} %.") + " The exit moves by particle rows (one row "
           "is dx/sqrt(2) high on the 1:1 slope), so its error has no order; the tagged faces "
-          "leave the domain short by about half a row, an O(dx) error of issue 11.", "",
+          "leave the domain short by about half a row, an O(dx) error of issue 11. Largest "
+          "phreatic-line error on the lattice: " + ", ".join(
+              f"{rows[f'lattice {dx:g}']['line_err']:.3f}" for dx in (0.6, 0.3, 0.15, 0.075))
+          + " m at 0.6 / 0.3 / 0.15 / 0.075 m.", "",
+          "![phreatic](img/ex4_phreatic.png)", "",
           "Explicit leap-frog (default CFL) against implicit Newton, dx 0.6 m, both to 100 days:",
           "", "| integrator | Q at 12 m | exit z [m] | steps | wall |", "|---|---:|---:|---:|---:|",
           f"| explicit | {exp['Q'][12.0]:.4f} | {exp['z_exit']:.3f} | {exp['steps']:,} | "
@@ -631,6 +955,29 @@ def ex4(runs: Path, reuse: bool, lines: list[str]):
           f"step is bounded by the saturated storage, C dx² / k; the implicit one grows to the "
           f"output interval). Discharges differ by "
           f"{100 * abs(exp['Q'][12.0] / imp['Q'][12.0] - 1):.2f} %.", ""]
+    fine = rows["lattice 0.075"]
+    fig, axs = plt.subplots(2, 1, figsize=(10, 7.5), gridspec_kw=dict(height_ratios=[1.4, 1]))
+    x = fine["x"]
+    sc = axs[0].scatter(x[:, 0], x[:, 1], c=fine["h"], s=1, cmap="RdBu", vmin=-6, vmax=6)
+    fig.colorbar(sc, ax=axs[0], label="h [m]")
+    o = np.array(list(M.OUTLINE) + [M.OUTLINE[0]])
+    axs[0].plot(o[:, 0], o[:, 1], "k-", lw=0.8)
+    axs[0].plot(fe_x, fe_z, "k-", lw=2, label="FE reference")
+    for name, m in rows.items():
+        axs[0].plot(m["xs"], m["line"], "--", lw=1, label=name)
+        axs[1].plot(m["xs"], m["line"] - fe_z, "-o", ms=3, label=name)
+    axs[0].plot([24.0 - z_ref], [z_ref], "k*", ms=10, label="FE exit")
+    axs[0].set_aspect("equal")
+    axs[0].set_title("Example 4: h at 300 days on the 0.075 m lattice; phreatic lines")
+    axs[0].legend(fontsize=7, ncol=2)
+    axs[1].axhline(0, color="k", lw=0.5)
+    axs[1].set_xlabel("x [m]")
+    axs[1].set_ylabel("z_SPH - z_FE [m]")
+    axs[1].grid(alpha=0.3)
+    axs[1].legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(IMG / "ex4_phreatic.png", dpi=90)
+    plt.close(fig)
     return rows
 
 
@@ -726,20 +1073,22 @@ def fig15(runs: Path, reuse: bool, lines: list[str]):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--only", default="fig15,ex4,ex5,ex6")
+    ap.add_argument("--only", default="fig15,ex3,ex4,ex5,ex6")
     ap.add_argument("--runs", default="/tmp/sphpetsc-examples")
     ap.add_argument("--reuse", action="store_true", help="reuse completed runs in --runs")
     a = ap.parse_args()
     runs = Path(a.runs)
     runs.mkdir(parents=True, exist_ok=True)
     IMG.mkdir(parents=True, exist_ok=True)
-    lines = ["# The paper's Fig. 15 and Examples 4, 5 and 6", "",
+    lines = ["# The paper's Fig. 15 and Examples 3, 4, 5 and 6", "",
              "Generated by `python bench/examples.py` (`make examples`) on this machine; every "
-             "number below was measured in that run. Example 3: docs/example3.md (refinement against "
-             "its FV reference) and docs/interfaces.md (the harmonic interface mean).", ""]
+             "number below was measured in that run (1 rank unless stated). Examples 1 and 2: "
+             "docs/validation.md and docs/muskat.md.", ""]
     which = a.only.split(",")
     if "fig15" in which:
         fig15(runs, a.reuse, lines)
+    if "ex3" in which:
+        ex3(runs, a.reuse, lines)
     if "ex4" in which:
         ex4(runs, a.reuse, lines)
     if "ex5" in which:
