@@ -31,24 +31,29 @@ The conditions sit on the particles within 0.75 dx of each face, the paper's lay
 
 Reference: ``bench/rainfall_slope_fe.py``, an independent P1 finite-element solution of this
 tank (0.005 m mesh); ``bench/examples.py`` compares the two (docs/examples.md). Measured (lattice
-0.02 m, Newton + backward Euler, default ``-seepage_rtol 1e-2``, 1 rank; pore pressure
-interpolated to the points; front: a base particle's S_r up by 0.05):
+0.02 m, the conservative scheme, Newton + backward Euler, default ``-seepage_rtol 1e-2``,
+1 rank; pore pressure interpolated to the points; front: a base particle's S_r up by 0.05):
 
 ===========  =============  ================  ===================  =======  =====
 soil         front [min]    FE front [min]    max / RMS dp [kPa]   steps    wall
 ===========  =============  ================  ===================  =======  =====
-isotropic    61.4           61.9              0.76 / 0.09          300      7 s
-anisotropic  58.8           60.4              2.33 / 0.17          283      8 s
-rotated      66.4           68.6              4.09 / 0.41          273      8 s
+isotropic    61.4           61.9              0.79 / 0.09          317      10 s
+anisotropic  59.5           60.4              1.53 / 0.11          306      14 s
+rotated      67.3           68.6              1.13 / 0.12          269      14 s
 ===========  =============  ================  ===================  =======  =====
 
-No water leaves by 120 min in either solution; the balance closes to 1e-12. The isotropic
-error falls with dx (1.77 / 0.76 / 0.36 kPa at 0.04 / 0.02 / 0.01 m); the rotated one does
-not (3.9 / 4.1 / 4.1 kPa, worst next to the impervious left wall): with k_xz != 0 the
-truncated operator at a bare wall does not impose the co-normal no-flow condition
-(K grad H) . n = 0. For a linear head that satisfies it, the operator still puts 3.6e-2 of
-the along-wall flux through the wall, at every spacing (docs/examples.md;
-tests/test_boundaries.py::test_impervious_wall_imposes_the_conormal_no_flow).
+No water leaves by 120 min in either solution; the balance closes to 1e-12. The errors fall
+with dx (isotropic 1.84 / 0.79 / 0.36 kPa, rotated 1.88 / 1.13 / 0.57 kPa at 0.04 / 0.02 /
+0.01 m).
+
+Scheme (``--scheme``, default ``conservative``): the symmetric pair weights that are exact
+for quadratic heads (sphpetsc/sph/conservative.py). The paper's eq. (52) (``lian2021``) acts
+on a lattice with another permeability for an anisotropic soil: its direction factor
+integrates to the exact second derivatives only in the isotropic combination (the lattice's
+fourth moments), so div(K grad H) of H = xz comes out at 0.861 of the exact value for the
+rotated soil, and that soil does not converge (3.94 / 4.09 / 4.10 kPa at 0.04 / 0.02 /
+0.01 m); the anisotropic one is off by 2.33 kPa at 0.02 m. The run warns when its scheme
+misses an anisotropic tensor.
 
 Run::
 
@@ -157,10 +162,12 @@ def scene(*, variant: str = "isotropic", particles: str = "lattice", dx: float =
     scheme=Param("", "second-derivative scheme of eq. (57)", choices=SECOND_DERIVATIVE_SCHEMES),
 )
 def setup(variant: str = "isotropic", particles: str = "lattice", dx: float = 0.02,
-          t_end: float = T_END, n_out: int = 120, seed: int = 0, scheme: str = "lian2021"):
+          t_end: float = T_END, n_out: int = 120, seed: int = 0, scheme: str = "conservative"):
     """``variant`` isotropic|anisotropic|rotated, ``particles`` lattice|voronoi at spacing
     ``dx`` (m), ``t_end`` (min) with ``n_out`` outputs, Voronoi ``seed``, ``scheme``."""
     # ---- Solver ---------------------------------------------------------------------------------
+    # the conservative scheme (pair weights exact for quadratic heads): on a lattice eq. (52)
+    # acts with another permeability for an anisotropic soil (the module docstring);
     # implicit Newton with the time-error control by default (a transient: -seepage_rtol sets
     # the accuracy); -seepage_integrator explicit gives the paper's leap-frog
     sc = scene(variant=variant, particles=particles, dx=dx, t_end=t_end, n_out=n_out, seed=seed)

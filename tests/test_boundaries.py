@@ -535,11 +535,10 @@ def test_dropped_petsc_objects_are_freed_during_a_run():
     assert grown < 15.0, f"resident set grew by {grown:.1f} MiB over {s['steps']} steps"
 
 
-def _wall_flux(k, layers, dx):
-    """The flux the SPH operator puts through the impervious left face of a unit box for the
-    linear head H = a . x with (K a) . n = 0 there (a = (-k_xz, k_xx)): zero for a scheme
-    that imposes the no-flow condition of an anisotropic soil. Per unit face length,
-    relative to |K a| (the flux along the face)."""
+
+def _box_problem(k, dx, scheme="lian2021", layers=None):
+    """A saturated unit box of lattice particles with permeability tensor ``k``, no gravity,
+    every face impervious (bare, or ``layers`` on all four)."""
     from sphpetsc.problem import SeepageProblem
 
     sc = DomainScene(domain=Domain.rectangle(0.0, 0.0, 1.0, 1.0), particles=Lattice(spacing=dx),
@@ -547,7 +546,15 @@ def _wall_flux(k, layers, dx):
                      layers={s: layers for s in ("left", "right", "top", "bottom")} if layers
                      else {}, initial=lambda x: np.zeros(len(x)), output_times=[1.0])
     sc.set_material("domain", Material(soil=None, k_sat=k, porosity=0.3, storage=1.0))
-    pb = SeepageProblem(sc)
+    return SeepageProblem(sc, scheme=scheme)
+
+
+def _wall_flux(k, layers, dx, scheme="lian2021"):
+    """The flux the SPH operator puts through the impervious left face of a unit box for the
+    linear head H = a . x with (K a) . n = 0 there (a = (-k_xz, k_xx)): zero for an
+    operator that acts with K itself. Per unit face length, relative to |K a| (the flux
+    along the face)."""
+    pb = _box_problem(k, dx, scheme, layers)
     K, x = pb.ksat[0], pb.p.x
     a = np.array([-K[0, 1], K[0, 0]])
     st = pb.state(x @ a)
@@ -558,10 +565,61 @@ def _wall_flux(k, layers, dx):
                  / np.linalg.norm(K @ a))
 
 
-ROTATED_WALL = ("rotated tensor (k_x = 0.4 k_z at 30 deg): the truncated operator at the wall "
-                "imposes a flux of 3.6e-2 |K a| per unit length (normal images: 3.4e-1) for a "
-                "head with (K grad H) . n = 0, the same at dx 0.1 / 0.05 / 0.025; the cause of "
-                "Example 6's rotated soil not converging (docs/examples.md, issue 11)")
+LATTICE_FOURTH_MOMENTS = (
+    "on a lattice eqs. (39) and (52) reproduce the second derivatives only in the isotropic "
+    "combination D^xx + D^zz: for H = xz with k_x = 0.4 k_z rotated by 30 deg the operator "
+    "gives 0.861 (lian2021) and 0.870 (espanol-revenga) of 2 k_xz, for H = x^2 unrotated "
+    "0.896 and 0.905 of 2 k_xx, at dx 0.05 and 0.025 alike (docs/examples.md, Example 6)")
+
+
+@pytest.mark.parametrize("scheme", [
+    "conservative", "consistent",
+    pytest.param("lian2021", marks=pytest.mark.xfail(strict=True, reason=LATTICE_FOURTH_MOMENTS)),
+    pytest.param("espanol-revenga",
+                 marks=pytest.mark.xfail(strict=True, reason=LATTICE_FOURTH_MOMENTS)),
+])
+@pytest.mark.parametrize("angle", [0.0, 30.0])
+def test_anisotropic_operator_is_exact_for_quadratic_heads(scheme, angle):
+    """div(K grad H) of H = x_m x_n is K_mn + K_nm; the interior particles of a lattice must
+    get it for an anisotropic K too (else the soil acts with another permeability)."""
+    from sphpetsc.scene.materials import permeability_tensor
+
+    K = permeability_tensor(0.4, 1.0, angle)
+    pb = _box_problem(K, 0.05, scheme)
+    x = pb.p.x
+    inner = (x[:, 0] > 0.3) & (x[:, 0] < 0.7) & (x[:, 1] > 0.3) & (x[:, 1] < 0.7)
+    out = pb.p.global_vector()
+    for m, n in ((0, 0), (1, 1), (0, 1)):
+        st = pb.state(x[:, m] * x[:, n] + 1.0)
+        pb.divergence(st, out)
+        np.testing.assert_allclose(out.getArray()[inner], K[m, n] + K[n, m], rtol=0,
+                                   atol=1e-8 * np.abs(K).max())
+
+
+def test_problem_warns_when_its_scheme_misses_an_anisotropic_tensor():
+    """The set-up measures eq. (57) on quadratic heads for an anisotropic scene and says so
+    when the scheme acts with another permeability; not for an exact scheme, nor for an
+    isotropic soil."""
+    from sphpetsc.scene.materials import permeability_tensor
+
+    K = permeability_tensor(0.4, 1.0, 30.0)
+    paper = _box_problem(K, 0.05, "lian2021")
+    rep = paper.discretisation["anisotropic_consistency"]
+    assert rep["particles_off"] > rep["particles_checked"] // 2
+    assert 1e-2 < rep["median_error"] < 1.0
+    assert any("misses div(K grad H)" in w and "conservative" in w for w in paper.warnings)
+    exact = _box_problem(K, 0.05, "conservative")
+    rep = exact.discretisation["anisotropic_consistency"]
+    assert rep["particles_off"] == 0 and rep["median_error"] < 1e-8
+    assert not any("misses div(K grad H)" in w for w in exact.warnings)
+    iso = _box_problem(np.eye(2), 0.05, "lian2021")
+    assert isinstance(iso.discretisation["anisotropic_consistency"], str)
+
+
+ROTATED_WALL = ("rotated tensor (k_x = 0.4 k_z at 30 deg), lian2021: the operator acts with "
+                "another permeability (test_anisotropic_operator_is_exact_for_quadratic_heads), "
+                "so a head with (K grad H) . n = 0 still drives 3.6e-2 |K a| per unit length "
+                "through a bare wall (normal images: 3.4e-1), the same at dx 0.1 / 0.05 / 0.025")
 
 
 @pytest.mark.parametrize("k, layers", [
@@ -581,3 +639,14 @@ def test_impervious_wall_imposes_the_conormal_no_flow(k, layers):
     K = permeability_tensor(*k)
     for dx in (0.1, 0.05):
         assert abs(_wall_flux(K, layers, dx)) < 1e-10
+
+
+def test_conservative_scheme_wall_flux_vanishes_with_dx_for_a_rotated_tensor():
+    """With the scheme that is exact for quadratics the rotated soil's wall flux of a
+    co-normal-free head is a truncation error: it falls with dx (measured 9.7e-3, 3.3e-3,
+    1.4e-3 at dx 0.1, 0.05, 0.025), where eq. (52)'s stays at 3.6e-2."""
+    from sphpetsc.scene.materials import permeability_tensor
+
+    K = permeability_tensor(0.4, 1.0, 30.0)
+    f = [abs(_wall_flux(K, None, dx, "conservative")) for dx in (0.1, 0.05, 0.025)]
+    assert f[0] < 2e-2 and f[1] < 0.5 * f[0] and f[2] < 0.6 * f[1]

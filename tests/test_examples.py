@@ -180,7 +180,7 @@ def _example6(variant, outdir):
     import rainfall_slope as M
 
     sim = ImplicitSolver(M.scene(variant=variant, dx=0.05, n_out=120), method="newton",
-                         dt0=1e-2)
+                         dt0=1e-2, scheme="conservative")  # the case's scheme
     s = sim.run(str(outdir))
     r = load(outdir)
     x = r.points
@@ -195,13 +195,14 @@ def _example6(variant, outdir):
 
 @pytest.fixture(scope="module")
 def example6(tmp_path_factory):
-    return {v: _example6(v, tmp_path_factory.mktemp(v)) for v in ("isotropic", "anisotropic")}
+    return {v: _example6(v, tmp_path_factory.mktemp(v))
+            for v in ("isotropic", "anisotropic", "rotated")}
 
 
 def test_example6_rain_enters_and_the_front_reaches_the_base(example6):
     """Example 6 at dx 0.05 m (332 particles, 120 min): the rain booked is exactly
     q x 0.6 m x 120 min, the balance is closed, no water has left by 120 min, and the wetting
-    front reaches the base between 45 and 80 min (measured 59.4 min; 61.4 at the paper's
+    front reaches the base between 45 and 80 min (measured 59.5 min; 61.4 at the paper's
     0.02 m; the paper: about 65 min)."""
     import rainfall_slope as M
 
@@ -215,8 +216,8 @@ def test_example6_rain_enters_and_the_front_reaches_the_base(example6):
 
 def test_example6_anisotropy_speeds_the_vertical_front(example6):
     """With k_x = 0.4 k_z (k_z unchanged) less water spreads sideways and the front reaches
-    the base earlier: the paper's 60 against 65 min; measured at dx 0.05 m 56.3 against
-    59.4 min."""
+    the base earlier: the paper's 60 against 65 min; measured at dx 0.05 m 57.2 against
+    59.5 min."""
     t_iso, t_aniso = example6["isotropic"][2], example6["anisotropic"][2]
     assert t_aniso < t_iso - 1.0, (t_aniso, t_iso)
 
@@ -224,13 +225,15 @@ def test_example6_anisotropy_speeds_the_vertical_front(example6):
 def test_example6_probes_follow_the_independent_fe_solution(example6):
     """Pore pressure at the 15 monitoring points against bench/rainfall_slope_fe.py (P1 FE,
     0.005 m mesh), interpolated from the particles (linear weighted least squares over 2 dx,
-    bench/examples.py): RMS over the probes and the 121 minutes below 0.35 kPa (measured at
-    dx 0.05 m: 0.24 isotropic, 0.31 anisotropic; 0.09 and 0.17 at the paper's 0.02 m) and the
-    front within 4.5 min of the FE one (measured -2.5 and -4.0 min; -0.5 and -1.5 at 0.02 m)."""
+    bench/examples.py): RMS over the probes and the 121 minutes below 0.35 kPa and the front
+    within 4.5 min of the FE one, with the case's conservative scheme (measured at dx 0.05 m:
+    RMS 0.24 isotropic, 0.29 anisotropic, 0.31 rotated; front -2.4, -3.3, -4.0 min). The
+    paper's eq. (52) fails the rotated soil here (RMS 0.49 kPa, front -5.0 min): on a lattice
+    it acts with another permeability for an anisotropic K (docs/examples.md)."""
     sys.path.insert(0, str(ROOT / "bench"))
     import examples as E
 
-    for variant in ("isotropic", "anisotropic"):
+    for variant in ("isotropic", "anisotropic", "rotated"):
         ref = E.ex6_reference(variant)
         m = E.ex6_metrics(load(example6[variant][3]), 0.05)
         _mx, rms, _per = E.compare(m, ref)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
@@ -178,6 +180,7 @@ class SeepageProblem(ImageBoundaries):
         self.warnings: list[str] = []
         self._check_boundaries()
         self.discretisation = self._check_discretisation()
+        self.discretisation["anisotropic_consistency"] = self._check_anisotropic_operator()
 
     def _check_boundaries(self) -> None:
         """Collective checks of the boundaries on the distributed particles: each selects
@@ -278,6 +281,54 @@ class SeepageProblem(ImageBoundaries):
                 f"{'larger' if rel > 0 else 'smaller'} than the real one (particles on the "
                 f"boundary carry full volumes: an O(dx) geometry error)")
         return report
+
+    #: a particle's eq. (57) operator misses div(K grad H) of a quadratic head by more than
+    #: this fraction of 2|K|: counted; more than half of the free particles: warned
+    ANISOTROPIC_TOL = 1e-2
+
+    def _check_anisotropic_operator(self) -> dict | str:
+        r"""How well eq. (57) with this scheme reproduces :math:`\nabla\cdot(K\nabla H)` of
+        the quadratic heads :math:`H = x_m x_n` (exact: :math:`K_{mn} + K_{nm}`), saturated,
+        over the free particles with a full kernel support (not on the free surface of
+        eq. 72; collective; only for an anisotropic scene).
+
+        On a lattice the fourth moments of the kernel sums are not isotropic, so the
+        direction factor :math:`\mathcal D^{mn}` of eqs. (39) and (52) integrates to the
+        exact second derivatives only in the isotropic combination
+        :math:`\mathcal D^{xx} + \mathcal D^{zz}`: for an anisotropic K those schemes act with
+        another permeability (measured on a 0.025 m lattice with h = 1.3 dx, k_x = 0.4 k_z:
+        the x term 10 % low; rotated by 30 degrees, the cross term 14 % low, whatever dx).
+        ``conservative`` and ``consistent`` are exact for quadratics. More than half of those
+        particles off by more than :attr:`ANISOTROPIC_TOL` of :math:`2|K|`: a warning."""
+        if not self.anisotropic:
+            return "not checked: every material is isotropic"
+        p, comm, d = self.p, self.comm, self.p.dim
+        free = ~self.fixed & ~self.mirror & ~np.asarray(self.free_surface, bool)
+        st = self.state(np.full(p.n_local, 1e3))  # saturated: k_r = 1
+        kn = np.linalg.norm(self.ksat, axis=(1, 2))
+        out = p.global_vector()
+        worst = np.zeros(p.n_local)
+        for m in range(d):
+            for n in range(m, d):
+                st.H = p.x[:, m] * p.x[:, n] + 1e3
+                self.divergence(st, out)
+                exact = self.ksat[:, m, n] + self.ksat[:, n, m]
+                err = np.abs(out.getArray(readonly=True) - exact) / np.where(kn > 0, 2 * kn, 1.0)
+                worst = np.maximum(worst, err)
+        bad = comm.allreduce(int((free & (worst > self.ANISOTROPIC_TOL)).sum()))
+        n_free = comm.allreduce(int(free.sum()))
+        rep = {"tolerance": self.ANISOTROPIC_TOL, "particles_off": bad,
+               "particles_checked": n_free, "median_error": _global_median(comm, worst[free])}
+        if n_free and bad > n_free // 2:
+            self.warnings.append(
+                f"the second-derivative scheme {self.scheme!r} misses div(K grad H) of a quadratic "
+                f"head by more than {100 * self.ANISOTROPIC_TOL:g} % of 2|K| on {bad:,} of the "
+                f"{n_free:,} particles with a full support (median {100 * rep['median_error']:.1f} %): "
+                f"with this "
+                f"anisotropic soil it acts with another permeability (the particle layout's "
+                f"fourth moments); -seepage_scheme conservative is exact for quadratics and "
+                f"conserves water")
+        return rep
 
     def _effects(self) -> list[str]:
         sc = self.scene
@@ -658,3 +709,21 @@ def _resolve_links(p: DistributedParticles) -> np.ndarray:
         _, k = cKDTree(x_all[cand]).query(p.x[pending])
         link[pending] = p.gid_all[cand[k]]
     return link
+
+
+def _global_median(comm, values: np.ndarray, iterations: int = 60) -> float:
+    """The median of values spread over the ranks, by bisection on the count below a
+    threshold (one scalar reduction per iteration; the same on any number of ranks to the
+    bisection's resolution). 0 if there are none."""
+    n = comm.allreduce(len(values))
+    if n == 0:
+        return 0.0
+    lo = comm.allreduce(float(values.min()) if len(values) else math.inf, op=MPI.MIN)
+    hi = comm.allreduce(float(values.max()) if len(values) else -math.inf, op=MPI.MAX)
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        if comm.allreduce(int((values <= mid).sum())) >= (n + 1) // 2:
+            hi = mid
+        else:
+            lo = mid
+    return hi
