@@ -145,7 +145,27 @@ def ex6_reference(variant):
     return dict(t=t, p=p, summary=summary)
 
 
-def ex6_wall_flux(dx):
+def ex6_quadratic_ratios(scheme, dx=0.02):
+    """div(K grad H) / exact for H = xz, x^2, z^2 on the interior particles of the rotated
+    tank (the mean over 0.3 < x < 0.5, 0.2 < z < 0.6 m), saturated."""
+    import petsc4py
+    petsc4py.init([sys.argv[0]])
+    import rainfall_slope as M
+    from sphpetsc.problem import SeepageProblem
+
+    pb = SeepageProblem(M.scene(variant="rotated", dx=dx), scheme=scheme)
+    K, x = pb.ksat[0], pb.p.x
+    inner = (x[:, 0] > 0.3) & (x[:, 0] < 0.5) & (x[:, 1] > 0.2) & (x[:, 1] < 0.6)
+    out = pb.p.global_vector()
+    ratios = []
+    for m, n in ((0, 1), (0, 0), (1, 1)):
+        st = pb.state(10.0 + x[:, m] * x[:, n] - pb.gravity_z)
+        pb.divergence(st, out)
+        ratios.append(float(out.getArray()[inner].mean() / (K[m, n] + K[n, m])))
+    return ratios
+
+
+def ex6_wall_flux(dx, scheme):
     """The water the SPH operator of the rotated tank (lattice ``dx``, no particles beyond
     the walls) puts through the left wall for H = a . x with (K a) . n = 0 there: per metre
     of wall (0.2 < z < 0.6 m), relative to |K a|. Zero for a wall that imposes the
@@ -155,7 +175,7 @@ def ex6_wall_flux(dx):
     import rainfall_slope as M
     from sphpetsc.problem import SeepageProblem
 
-    pb = SeepageProblem(M.scene(variant="rotated", dx=dx))
+    pb = SeepageProblem(M.scene(variant="rotated", dx=dx), scheme=scheme)
     K, x = pb.ksat[0], pb.p.x
     a = np.array([-K[0, 1], K[0, 0]])
     st = pb.state(10.0 + x @ a - pb.gravity_z)  # saturated everywhere: k_r = 1
@@ -208,6 +228,13 @@ def ex6(runs: Path, reuse: bool, lines: list[str]):
     for dx in (0.04, 0.01):
         rot[dx] = ex6_metrics(run_case("rainfall_slope.py", runs / f"ex6_rot_{dx:g}",
                                        ["--variant", "rotated", "--dx", f"{dx:g}"], reuse), dx)
+    # the paper's scheme (eq. 52) on the same lattices
+    short = {"isotropic": "iso", "anisotropic": "aniso", "rotated": "rot"}
+    paper = {(v, dx): ex6_metrics(run_case(
+        "rainfall_slope.py", runs / f"ex6_{short[v]}_lian2021_{dx:g}",
+        ["--variant", v, "--dx", f"{dx:g}", "-seepage_scheme", "lian2021"], reuse), dx)
+        for v, dx in (("isotropic", 0.02), ("anisotropic", 0.02), ("rotated", 0.04),
+                      ("rotated", 0.02), ("rotated", 0.01))}
     vor = ex6_metrics(run_case("rainfall_slope.py", runs / "ex6_iso_voronoi",
                                ["--particles", "voronoi"], reuse), 0.02)
     tight = ex6_metrics(run_case("rainfall_slope.py", runs / "ex6_iso_rtol1e-3",
@@ -221,7 +248,8 @@ def ex6(runs: Path, reuse: bool, lines: list[str]):
           "The tank (0, 0)-(1.3, 0)-(1.3, 0.2)-(0.6, 0.8)-(0, 0.8) m, rain 0.003 m/min on the "
           "top 0.6 m, seepage face on the slope and the toe face, impervious left and base, "
           "initially -8 kPa, Table 1 Example 6 soil, 120 min (module docstring of the case). "
-          "Lattice 0.02 m (2,075 particles), implicit backward Euler + Newton with the default "
+          "Lattice 0.02 m (2,075 particles), the conservative second-derivative scheme (the "
+          "case's default), implicit backward Euler + Newton with the default "
           "time-error control (`-seepage_rtol 1e-2`), 1 rank. Pore pressure at the monitoring "
           "points is interpolated from the particles (linear weighted least squares over 2 dx).",
           "", "| soil | front at the base [min] | first saturation [min] | seepage starts "
@@ -265,32 +293,46 @@ def ex6(runs: Path, reuse: bool, lines: list[str]):
         L.append(f"| {name} | {m['n']:,} | {m['front']:.1f} | {dfine:.3f} | {dref:.3f} | "
                  f"{m['steps']} | {m['wall']:.1f} s |")
     if refs["rotated"] is not None:
-        L += ["", "Rotated soil (k_xz != 0) against the FE reference:", "",
-              "| dx [m] | N | front [min] | max abs(p - p_FE) [kPa] | RMS [kPa] | worst probe |",
-              "|---:|---:|---:|---:|---:|---|"]
-        for dx in (0.04, 0.02, 0.01):
-            m = rot[dx]
-            mx, rms, per = compare(m, refs["rotated"])
-            L.append(f"| {dx:g} | {m['n']:,} | {m['front']:.1f} | {mx:.3f} | {rms:.3f} | "
-                     f"No. {int(per.argmax()) + 1} |")
-        L += ["", "The rotated soil does not converge to the FE solution: the largest probe error "
-              "stays near 4 kPa at No. 1 (0.10 m from the impervious left wall, near the base) "
-              "while the isotropic soil converges (" + ", ".join(
-                  f"{compare(refine[dx], refs['isotropic'])[0]:.2f}" for dx in (0.04, 0.02, 0.01))
-              + " kPa at 0.04, 0.02, 0.01 m). The cause is the impervious wall: with "
-              "k_xz != 0 the no-flow condition is on the co-normal flux, (K grad H) . n = 0, "
-              "and the SPH operator, truncated at a wall without particles beyond it, imposes "
-              "another one. Applied to the linear head H = a . x with a = (-k_xz, k_xx), whose "
-              "co-normal flux through the left wall is zero, the operator of the rotated tank "
-              "puts water through that wall (the divergence summed over the particles within "
-              "their support of it, x < 0.1 m, 0.2 < z < 0.6 m, per metre of wall, relative "
-              "to |K a|, the flux along the wall): " + ", ".join(
-                  f"{ex6_wall_flux(dx):.2e}" for dx in (0.04, 0.02, 0.01))
-              + " at 0.04, 0.02, 0.01 m, not falling with dx; isotropic and axis-aligned soils "
-              "give round-off (tests/test_boundaries.py::"
-              "test_impervious_wall_imposes_the_conormal_no_flow, which also shows that even "
-              "normal images make it ten times worse). A wall that imposes the co-normal "
-              "condition and keeps the pair fluxes conservative is issue 11's."]
+        L += ["", "The scheme, against the FE reference (the conservative one is the case's "
+              "default; lian2021 is the paper's eq. 52):", "",
+              "| soil | scheme | dx [m] | N | front [min] | max abs(p - p_FE) [kPa] | RMS [kPa] | "
+              "worst probe | wall |", "|---|---|---:|---:|---:|---:|---:|---|---:|"]
+        table = [(v, "conservative", 0.02, res[v]) for v in ("isotropic", "anisotropic")] + [
+            ("rotated", "conservative", dx, rot[dx]) for dx in (0.04, 0.02, 0.01)] + [
+            (v, "lian2021", dx, m) for (v, dx), m in paper.items()]
+        for v, sch, dx, m in table:
+            mx, rms, per = compare(m, refs[v])
+            L.append(f"| {v} | {sch} | {dx:g} | {m['n']:,} | {m['front']:.1f} | {mx:.3f} | "
+                     f"{rms:.3f} | No. {int(per.argmax()) + 1} | {m['wall']:.1f} s |")
+        cons = [compare(rot[dx], refs["rotated"])[0] for dx in (0.04, 0.02, 0.01)]
+        lian = [compare(paper[("rotated", dx)], refs["rotated"])[0] for dx in (0.04, 0.02, 0.01)]
+        q = {sch: ex6_quadratic_ratios(sch) for sch in ("lian2021", "conservative")}
+        L += ["", "With the paper's scheme the rotated soil does not converge to the FE solution: "
+              "the largest probe error stays at " + " / ".join(f"{e:.2f}" for e in lian)
+              + " kPa at dx 0.04 / 0.02 / 0.01 m (at No. 1, next to the impervious left wall); "
+              "with the conservative scheme it falls, " + " / ".join(f"{e:.2f}" for e in cons)
+              + " kPa (orders " + ", ".join(f"{np.log(cons[i] / cons[i + 1]) / np.log(2):.2f}"
+                                          for i in range(2)) + "). The cause is the operator "
+              "itself: on a lattice the direction factor D^mn of eq. (52) integrates to the "
+              "exact second derivatives only in the isotropic combination D^xx + D^zz (the "
+              "lattice's fourth moments are not isotropic), so for an anisotropic K the scheme "
+              "acts with another permeability. On the interior particles of the rotated tank "
+              "(0.02 m), div(K grad H) of H = xz, x², z² comes out at "
+              + " / ".join(f"{r:.3f}" for r in q["lian2021"]) + " of the exact value with "
+              "lian2021 and " + " / ".join(f"{r:.3f}" for r in q["conservative"])
+              + " with the conservative scheme (pair weights that are exact for quadratic "
+              "heads and symmetric, sphpetsc/sph/conservative.py). It shows at the walls: for "
+              "the linear head H = a . x with a = (-k_xz, k_xx), whose co-normal flux "
+              "(K grad H) . n through the left wall is zero, the paper's operator still drives "
+              "water through that wall (summed over the particles within their support of it, "
+              "x < 0.1 m, 0.2 < z < 0.6 m, per metre of wall, relative to |K a|): "
+              + ", ".join(f"{ex6_wall_flux(dx, 'lian2021'):.2e}" for dx in (0.04, 0.02, 0.01))
+              + " at 0.04, 0.02, 0.01 m, against "
+              + ", ".join(f"{ex6_wall_flux(dx, 'conservative'):.2e}" for dx in (0.04, 0.02, 0.01))
+              + " with the conservative scheme. The run now says so: a scene with an "
+              "anisotropic soil measures its scheme on quadratic heads at set-up and warns "
+              "when it misses (tests/test_boundaries.py). The conservative scheme's set-up "
+              "costs a global solve (the wall column)."]
     d1 = float(np.abs(two["p"] - res["isotropic"]["p"]).max())
     L += ["", f"1 against 2 ranks: probe pressures differ by at most {d1:.1e} kPa.", ""]
     # the paper's explicit leap-frog against implicit Newton, both to 80 min (isotropic): past
