@@ -5,7 +5,12 @@ Two transients with exact solutions, one run at a time in this process:
 * the Tracy (2006) box (``cases/tracy_2d.py``, lattice dx 0.76 and 0.38 m) at t = 0.5 day,
   against ``bench/tracy2006.py`` (independent series solution);
 * the paper's Example 1 infiltration column (dx 0.05 m) at t = 1 day, against Srivastava and Yeh
-  (``sphpetsc.analysis.analytic``).
+  (``sphpetsc.analysis.analytic``);
+* the Example 3 dam (``cases/nonhomogeneous_dam.py``, lattice dx 0.25 m, seepage faces that
+  switch) at t = 2 days, against the time-converged run only.
+
+Then, for each problem, ``-seepage_accuracy`` A = 4e-2 ... 2.5e-3 with both integrators: the
+time error against A.
 
 For backward Euler and Crank-Nicolson (implicit Newton) and each tolerance, the *time error*
 is the largest head difference from a time-converged run on the same particles (Crank-Nicolson
@@ -14,7 +19,7 @@ the exact solution; both in units of the head range of the exact solution. rtol 
 iteration-count control alone with its own first step (1/10 of the output interval). Writes
 docs/time-accuracy.md.
 
-Run: .venv/bin/python bench/time_accuracy.py  (about 3 minutes on 1 rank)
+Run: .venv/bin/python bench/time_accuracy.py  (about 10 minutes on 1 rank)
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from petsc4py import PETSc  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / "cases"), str(ROOT / "bench")]
+import nonhomogeneous_dam as E3  # noqa: E402
 import tracy2006 as X  # noqa: E402
 import tracy_2d as T  # noqa: E402
 
@@ -40,6 +46,8 @@ from sphpetsc.time import ImplicitSolver  # noqa: E402
 
 DOC = ROOT / "docs" / "time-accuracy.md"
 TOLS = {1.0: (0.0, 1e-2, 5e-3, 1e-3, 2e-4, 1e-4), 0.5: (0.0, 1e-2, 5e-3, 1e-3, 1e-4)}
+#: -seepage_accuracy requests (global time error, fraction of the head range)
+ACCURACIES = (4e-2, 2e-2, 1e-2, 5e-3, 2.5e-3)
 
 
 def problems():
@@ -50,16 +58,19 @@ def problems():
     yield ("Example 1 column, dx 0.05 m, t = 1 day",
            lambda: example1_column(q=0.1, dx=0.05, t_end=1.0, n_out=5),
            lambda x: example1_pressure_head(x[:, 0], 1.0, case="infiltration"))
+    yield ("Example 3 dam (a transient with seepage faces), lattice dx 0.25 m, t = 2 days",
+           lambda: E3.scene(dx=0.25, t_end=2.0, n_out=1), None)
 
 
-def run(make, theta: float, rtol: float, dt_max=None):
+def run(make, theta: float, rtol: float, dt_max=None, accuracy=None):
     opts = PETSc.Options()
-    opts["seepage_rtol"] = rtol
+    name, value = ("seepage_accuracy", accuracy) if accuracy else ("seepage_rtol", rtol)
+    opts[name] = value
     try:
         sim = ImplicitSolver(make(), method="newton", theta=theta, dt_max=dt_max,
                              dt0=1e-5 if dt_max else None)
     finally:
-        opts.delValue("seepage_rtol")
+        opts.delValue(name)
     t0 = time.perf_counter()
     s = sim.run(None)
     return sim, s, time.perf_counter() - t0
@@ -72,20 +83,30 @@ def main() -> None:
            "fraction of the head range (sphpetsc/time/timeerror.py). Time error: largest "
            "|h − h_ref| with h_ref a time-converged run on the same particles; total: largest "
            "|h − h_exact|; both as a fraction of the exact head range R. rtol 0: no error "
-           "control (the iteration-count control alone).", ""]
+           "control (the iteration-count control alone). `-seepage_accuracy A` asks for a "
+           "global time error A instead: it sets rtol = (A/c)² from the law e = c sqrt(rtol) "
+           "measured here (c = 0.6 backward Euler, 0.025 Crank–Nicolson, the largest "
+           "measured, so problems with a smaller c get more accuracy than asked; rtol at most "
+           "1e-2).", ""]
     for name, make, exact in problems():
         ref, _, _ = run(make, 0.5, 0.0, dt_max=2.5e-4)
         ref2, _, _ = run(make, 0.5, 0.0, dt_max=5e-4)
         soil = ~ref.pb.mirror & ~ref.pb.fixed
         x = ref.p.x[soil]
-        ex = exact(x)
-        span = float(np.ptp(exact(ref.p.x[~ref.pb.mirror])))
+        real = ~ref.pb.mirror
+        if exact is not None:
+            ex = exact(x)
+            span = float(np.ptp(exact(ref.p.x[real])))
+        else:  # no exact solution: the head range of the reference run
+            ex = None
+            span = float(np.ptp(ref.h_final[real] + ref.pb.gravity_z[real]))
         check = np.abs(ref.h_final[soil] - ref2.h_final[soil]).max() / span
-        space = np.abs(ref.h_final[soil] - ex).max() / span
+        space = (f"its error against the exact solution (the space error) "
+                 f"{np.abs(ref.h_final[soil] - ex).max() / span:.2%} of R" if ex is not None
+                 else "no exact solution (R: the range of H in the reference)")
         out += [f"## {name}", "",
                 f"Head range R = {span:.4g} m; reference: Crank–Nicolson at dt ≤ 2.5e-4 day "
-                f"(against dt ≤ 5e-4: {check:.1e} R); its error against the exact solution "
-                f"(the space error) {space:.2%} of R.", "",
+                f"(against dt ≤ 5e-4: {check:.1e} R); {space}.", "",
                 "| integrator | rtol | steps | rejected | Newton its | wall [s] | time error | "
                 "total error | error / error at the previous rtol |",
                 "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
@@ -94,13 +115,31 @@ def main() -> None:
             for rtol in tols:
                 sim, s, wall = run(make, theta, rtol)
                 et = np.abs(sim.h_final[soil] - ref.h_final[soil]).max() / span
-                e = np.abs(sim.h_final[soil] - ex).max() / span
+                e = (f"{np.abs(sim.h_final[soil] - ex).max() / span:.2%}" if ex is not None
+                     else "–")
                 ratio = (f"{et / prev[1]:.2f} (rtol ×{rtol / prev[0]:.2g})"
                          if prev and prev[0] > 0 else "–")
                 prev = (rtol, et)
                 out.append(f"| {'backward Euler' if theta == 1.0 else 'Crank–Nicolson'} | "
                            f"{rtol:g} | {s['steps']} | {s['rejected_steps']} | "
-                           f"{s['nonlinear_iterations']:,} | {wall:.2f} | {et:.2%} | {e:.2%} | "
+                           f"{s['nonlinear_iterations']:,} | {wall:.2f} | {et:.2%} | {e} | "
+                           f"{ratio} |")
+                print(out[-1], flush=True)
+        out += ["", f"`-seepage_accuracy A` (the rtol it sets: sphpetsc.time.timeerror."
+                f"accuracy_rtol) on the same problem:", "",
+                "| integrator | A | rtol set | steps | rejected | wall [s] | time error | "
+                "time error / A | error / error at the previous A |",
+                "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+        for theta in (1.0, 0.5):
+            prev = None
+            for acc in ACCURACIES:
+                sim, s, wall = run(make, theta, 0.0, accuracy=acc)
+                et = np.abs(sim.h_final[soil] - ref.h_final[soil]).max() / span
+                ratio = (f"{et / prev[1]:.2f} (A ×{acc / prev[0]:.2g})" if prev else "–")
+                prev = (acc, et)
+                out.append(f"| {'backward Euler' if theta == 1.0 else 'Crank–Nicolson'} | "
+                           f"{acc:g} | {sim.terr.rtol:.3g} | {s['steps']} | "
+                           f"{s['rejected_steps']} | {wall:.2f} | {et:.2%} | {et / acc:.2f} | "
                            f"{ratio} |")
                 print(out[-1], flush=True)
         out.append("")

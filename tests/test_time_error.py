@@ -118,3 +118,43 @@ def test_crank_nicolson_meets_the_tolerance_on_the_tracy_box():
     assert s["water_balance_error"] < 1e-8
     uncontrolled, s0 = _run(make, 0.0, theta=0.5)
     assert np.abs(uncontrolled.h_final[soil] - ref.h_final[soil]).max() / span > 2 * e_time
+
+
+def _run_accuracy(make, accuracy, theta=1.0):
+    opts = PETSc.Options()
+    opts["seepage_accuracy"] = accuracy
+    try:
+        sim = ImplicitSolver(make(), method="newton", theta=theta)
+    finally:
+        opts.delValue("seepage_accuracy")
+    return sim, sim.run(None)
+
+
+def test_requested_accuracy_is_met_and_halving_it_halves_the_error(column_ref):
+    """-seepage_accuracy A on Example 1 (backward Euler): the time error against the
+    time-converged run is at most A, and halving A halves it (to within 0.25 ... 0.7: the law
+    behind it is e = c sqrt(rtol), rtol = (A/c)^2, so e is proportional to A; measured ratios
+    in docs/time-accuracy.md). The summary books the request and the tolerance it set."""
+    h_ref, span = column_ref
+    errs = []
+    for acc in (2e-2, 1e-2):
+        sim, s = _run_accuracy(_column, acc)
+        errs.append(np.abs(sim.h_final - h_ref).max() / span)
+        assert errs[-1] <= acc, (acc, errs[-1])
+        te = s["time_error"]
+        assert te["accuracy"] == acc and te["rtol"] == pytest.approx((acc / 0.6) ** 2)
+    assert 0.25 <= errs[1] / errs[0] <= 0.7, errs
+
+
+def test_accuracy_and_rtol_together_are_refused():
+    from sphpetsc.errors import InputError
+
+    opts = PETSc.Options()
+    opts["seepage_accuracy"] = 1e-2
+    opts["seepage_rtol"] = 1e-3
+    try:
+        with pytest.raises(InputError, match="give one of them"):
+            ImplicitSolver(_column(), method="newton")
+    finally:
+        opts.delValue("seepage_accuracy")
+        opts.delValue("seepage_rtol")

@@ -118,7 +118,11 @@ def print_summary(comm, summary: dict) -> None:
     te = s.get("time_error")
     if te and te.get("steps_without_estimate") is not None:
         worst = te.get("largest_local_error_rel", 0.0)
-        if te.get("controlled"):
+        if te.get("controlled") and te.get("accuracy") is not None:
+            lines.append(f"  time error   -seepage_accuracy {te['accuracy']:g}: local error per "
+                         f"step <= {te['rtol']:.3g} of the head range (the integrator's measured "
+                         f"law, docs/time-accuracy.md); largest {worst:.1e}")
+        elif te.get("controlled"):
             lines.append(f"  time error   controlled: local error per step <= -seepage_rtol "
                          f"{te['rtol']:g} of the head range (+ -seepage_atol {te['atol']:g} m); "
                          f"largest {worst:.1e}")

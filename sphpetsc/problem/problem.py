@@ -283,7 +283,7 @@ class SeepageProblem(ImageBoundaries):
         return report
 
     #: a particle's eq. (57) operator misses div(K grad H) of a quadratic head by more than
-    #: this fraction of 2|K|: counted; more than half of the free particles: warned
+    #: this fraction of 2|K|: counted; more than half of the particles checked: warned
     ANISOTROPIC_TOL = 1e-2
 
     def _check_anisotropic_operator(self) -> dict | str:
@@ -321,13 +321,12 @@ class SeepageProblem(ImageBoundaries):
                "particles_checked": n_free, "median_error": _global_median(comm, worst[free])}
         if n_free and bad > n_free // 2:
             self.warnings.append(
-                f"the second-derivative scheme {self.scheme!r} misses div(K grad H) of a quadratic "
-                f"head by more than {100 * self.ANISOTROPIC_TOL:g} % of 2|K| on {bad:,} of the "
-                f"{n_free:,} particles with a full support (median {100 * rep['median_error']:.1f} %): "
-                f"with this "
-                f"anisotropic soil it acts with another permeability (the particle layout's "
-                f"fourth moments); -seepage_scheme conservative is exact for quadratics and "
-                f"conserves water")
+                f"the second-derivative scheme {self.scheme!r} misses div(K grad H) of a "
+                f"quadratic head by more than {100 * self.ANISOTROPIC_TOL:g} % of 2|K| on "
+                f"{bad:,} of the {n_free:,} particles with a full support (median "
+                f"{100 * rep['median_error']:.1f} %): with this anisotropic soil it acts with "
+                f"another permeability (the particle layout's fourth moments); "
+                f"-seepage_scheme conservative is exact for quadratics and conserves water")
         return rep
 
     def _effects(self) -> list[str]:

@@ -76,7 +76,7 @@ from ..scene.scene import Scene
 from .control import Interrupts, announce, finish, open_run
 from .implicit_options import METHODS
 from .steady import STEADY_EASY_ITS, STEADY_T_MAX, ser_factor, steady_residual
-from .timeerror import TimeErrorControl
+from .timeerror import TimeErrorControl, accuracy_rtol
 
 __all__ = ["ImplicitSolver", "METHODS"]
 
@@ -134,6 +134,16 @@ class ImplicitSolver:
         self.jacobian = options.get("jacobian", jac)
         times = np.asarray(pb.scene.output_times, float)
         first = times[times > 0][0] if np.any(times > 0) else 1.0
+        self.theta = options.get("theta", theta)
+        self.accuracy = options.get("accuracy")
+        if self.accuracy is not None:  # a global accuracy: the tolerance that delivers it
+            if options.given("rtol") or options.given("atol"):
+                raise InputError("-seepage_accuracy sets -seepage_rtol (and -seepage_atol 0): "
+                                 "give one of them")
+            if steady or options.given("steady"):
+                raise InputError("-seepage_accuracy is the time error of a march; "
+                                 "-seepage_steady has none")
+            rtol, atol = accuracy_rtol(self.accuracy, 2 if self.theta == 0.5 else 1), 0.0
         # with the time-error control the first step (which has no estimate) is small and the
         # control grows it (x5 per step at most): on Tracy's box a first step of 1/10 of the
         # output interval made a time error of 2.6 % of the head range that no tolerance removed
@@ -146,7 +156,6 @@ class ImplicitSolver:
         self.cut = options.get("dt_cut")
         self.max_retries = options.get("max_retries")
         self.dh_max = options.get("dh_max")
-        self.theta = options.get("theta", theta)
         self.active_its = options.get("active_set_its")
         self.dt_min = options.get("dt_min")
         self.progress_every = options.get("progress")
@@ -156,7 +165,8 @@ class ImplicitSolver:
         self.terr = TimeErrorControl(self.pb.comm,
                                      0.0 if self.steady else options.get("rtol", rtol),
                                      0.0 if self.steady else options.get("atol", atol),
-                                     2 if self.theta == 0.5 else 1, estimate=not self.steady)
+                                     2 if self.theta == 0.5 else 1, estimate=not self.steady,
+                                     accuracy=self.accuracy)
         if self.steady and self.theta != 1.0 and not (
                 options.given("theta") or PETSc.Options().hasName("ts_type")):
             self.theta = 1.0  # the case's theta: a steady solve marches with backward Euler
@@ -180,6 +190,7 @@ class ImplicitSolver:
                 "active_set_its": self.active_its, "dt_min": self.dt_min,
                 "progress": self.progress_every, "steady": self.steady,
                 "steady_tol": self.steady_tol, "rtol": self.terr.rtol, "atol": self.terr.atol,
+                "accuracy": self.accuracy,
                 **self.pb.option_values()}
 
     def describe(self):

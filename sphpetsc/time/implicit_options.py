@@ -49,6 +49,10 @@ options.register("dt_min", float, None, "T", "smallest time step before the run 
 options.register("rtol", float, 1e-2, "1", "local time error of a step, relative to the head "
                  "range (sphpetsc.time.timeerror; 0 with -seepage_atol 0: no error control)",
                  valid=">= 0", check=lambda v: 0 <= v < math.inf, applies="implicit")
+options.register("accuracy", float, None, "1", "global time error to aim for, relative to the "
+                 "head range: sets -seepage_rtol from the integrator's measured law "
+                 "(sphpetsc.time.timeerror.accuracy_rtol; docs/time-accuracy.md)",
+                 valid="0 < value < 1", check=lambda v: 0 < v < 1, applies="implicit")
 options.register("atol", float, 0.0, "m", "local time error of a step, absolute",
                  valid=">= 0", check=lambda v: 0 <= v < math.inf, applies="implicit")
 options.register("steady", bool, False, "", "solve for the steady state by pseudo-transient "

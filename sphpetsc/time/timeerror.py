@@ -38,6 +38,11 @@ at ``r`` = 1e-2 needed 34 steps for 0.95 % (head range over the moving particles
 steps on. The global error of error-per-step control falls more slowly than the tolerance (for
 backward Euler about as its square root): docs/time-accuracy.md.
 
+``-seepage_accuracy A`` asks for the global error instead: it sets ``r`` from the measured law
+:math:`e \le c\sqrt{r}` (:func:`accuracy_rtol`, :data:`ACCURACY_LAW`), so that the error at
+the output times is at most A on the transients measured (Tracy's box, Example 1, the
+Example 3 dam: docs/time-accuracy.md); halving A halves it.
+
 Fixed, held and image particles are not counted (their head is set, not integrated). Until enough
 states are accepted (the first step) there is no estimate: that step is controlled by the
 iteration count alone, and counted. A restart resumes the accepted states, so that it takes
@@ -51,10 +56,27 @@ import math
 import numpy as np
 from mpi4py import MPI
 
-__all__ = ["TimeErrorControl"]
+__all__ = ["TimeErrorControl", "accuracy_rtol"]
 
 #: growth and cut limits of the error-based step factor, and its safety factor
 F_MAX, F_MIN, SAFETY = 5.0, 0.2, 0.9
+
+#: measured global time error e (fraction of the head range) of error-per-step control at
+#: tolerance r, as e <= c sqrt(r) (docs/time-accuracy.md, rtol 1e-4 ... 1e-2): backward Euler
+#: c = 0.42-0.59 on Tracy's box and 0.11-0.15 on Example 1; Crank-Nicolson 0.020-0.025 and
+#: 0.011-0.021. The largest of each, rounded up, is the law -seepage_accuracy inverts.
+ACCURACY_LAW = {1: 0.6, 2: 0.025}
+#: the largest tolerance the law was measured at (and the default)
+ACCURACY_RTOL_MAX = 1e-2
+
+
+def accuracy_rtol(accuracy: float, order: int) -> float:
+    """The ``-seepage_rtol`` that ``-seepage_accuracy`` ``accuracy`` asks for: the global
+    time error (fraction of the head range) that the measured law e = c sqrt(rtol) of the
+    integrator's ``order`` bounds, :math:`r = (A/c)^2`, at most ``ACCURACY_RTOL_MAX``.
+    Where the law's constant is smaller (Example 1: 4 times) the run is more accurate than
+    asked."""
+    return min(ACCURACY_RTOL_MAX, (accuracy / ACCURACY_LAW[order]) ** 2)
 
 
 class TimeErrorControl:
@@ -73,8 +95,11 @@ class TimeErrorControl:
         1 (backward Euler, any theta != 1/2) or 2 (Crank-Nicolson).
     """
 
-    def __init__(self, comm, rtol: float, atol: float, order: int, *, estimate: bool = True):
+    def __init__(self, comm, rtol: float, atol: float, order: int, *, estimate: bool = True,
+                 accuracy: float | None = None):
         self.comm, self.rtol, self.atol, self.order = comm, float(rtol), float(atol), order
+        #: the global accuracy asked for (-seepage_accuracy) that set rtol, or None
+        self.accuracy = accuracy
         #: the steps follow the estimate; without control it is only measured and reported
         self.control = self.rtol > 0.0 or self.atol > 0.0
         self.enabled = estimate or self.control
@@ -180,6 +205,7 @@ class TimeErrorControl:
 
     def summary(self) -> dict:
         return {"controlled": self.control, "rtol": self.rtol, "atol": self.atol,
+                "accuracy": self.accuracy,
                 "order": self.order, "estimated_error_sum": self.error_sum,
                 "largest_ratio": self.worst, "largest_local_error_rel": self.worst_rel,
                 "steps_without_estimate": self.unestimated}
