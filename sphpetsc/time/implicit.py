@@ -76,7 +76,7 @@ from ..scene.scene import Scene
 from .control import Interrupts, announce, finish, open_run
 from .implicit_options import METHODS
 from .steady import STEADY_EASY_ITS, STEADY_T_MAX, ser_factor, steady_residual
-from .timeerror import TimeErrorControl, accuracy_rtol
+from .timeerror import TimeErrorControl, accuracy_tolerances
 
 __all__ = ["ImplicitSolver", "METHODS"]
 
@@ -137,13 +137,8 @@ class ImplicitSolver:
         self.theta = options.get("theta", theta)
         self.accuracy = options.get("accuracy")
         if self.accuracy is not None:  # a global accuracy: the tolerance that delivers it
-            if options.given("rtol") or options.given("atol"):
-                raise InputError("-seepage_accuracy sets -seepage_rtol (and -seepage_atol 0): "
-                                 "give one of them")
-            if steady or options.given("steady"):
-                raise InputError("-seepage_accuracy is the time error of a march; "
-                                 "-seepage_steady has none")
-            rtol, atol = accuracy_rtol(self.accuracy, 2 if self.theta == 0.5 else 1), 0.0
+            rtol, atol = accuracy_tolerances(self.accuracy, 2 if self.theta == 0.5 else 1,
+                                             steady or options.given("steady"))
         # with the time-error control the first step (which has no estimate) is small and the
         # control grows it (x5 per step at most): on Tracy's box a first step of 1/10 of the
         # output interval made a time error of 2.6 % of the head range that no tolerance removed

@@ -56,7 +56,7 @@ import math
 import numpy as np
 from mpi4py import MPI
 
-__all__ = ["TimeErrorControl", "accuracy_rtol"]
+__all__ = ["TimeErrorControl", "accuracy_rtol", "accuracy_tolerances"]
 
 #: growth and cut limits of the error-based step factor, and its safety factor
 F_MAX, F_MIN, SAFETY = 5.0, 0.2, 0.9
@@ -77,6 +77,22 @@ def accuracy_rtol(accuracy: float, order: int) -> float:
     Where the law's constant is smaller (Example 1: 4 times) the run is more accurate than
     asked."""
     return min(ACCURACY_RTOL_MAX, (accuracy / ACCURACY_LAW[order]) ** 2)
+
+
+def accuracy_tolerances(accuracy: float, order: int, steady: bool) -> tuple[float, float]:
+    """(rtol, atol) for ``-seepage_accuracy`` ``accuracy``: :func:`accuracy_rtol` and 0;
+    refused with ``-seepage_rtol``/``-seepage_atol`` on the command line, or for a steady
+    solve (which has no time error)."""
+    from ..app import options
+    from ..errors import InputError
+
+    if options.given("rtol") or options.given("atol"):
+        raise InputError("-seepage_accuracy sets -seepage_rtol (and -seepage_atol 0): "
+                         "give one of them")
+    if steady:
+        raise InputError("-seepage_accuracy is the time error of a march; -seepage_steady "
+                         "has none")
+    return accuracy_rtol(accuracy, order), 0.0
 
 
 class TimeErrorControl:
