@@ -39,7 +39,7 @@ steps on. The global error of error-per-step control falls more slowly than the 
 backward Euler about as its square root): docs/time-accuracy.md.
 
 ``-seepage_accuracy A`` asks for the global error instead: it sets ``r`` from the measured law
-:math:`e \le c\sqrt{r}` (:func:`accuracy_rtol`, :data:`ACCURACY_LAW`), so that the error at
+:math:`e \\le c\\sqrt{r}` (:func:`accuracy_rtol`, :data:`ACCURACY_LAW`), so that the error at
 the output times is at most A on the transients measured (Tracy's box, Example 1, the
 Example 3 dam: docs/time-accuracy.md); halving A halves it.
 
