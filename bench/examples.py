@@ -145,15 +145,22 @@ def ex6_reference(variant):
     return dict(t=t, p=p, summary=summary)
 
 
+def case_problem(case, scheme, **scene_kw):
+    """The SeepageProblem of a case's scene (``scene_kw``) with ``scheme``, in this process
+    (petsc4py is initialised on first use; the runs themselves go through the CLI)."""
+    import importlib
+
+    import petsc4py
+    petsc4py.init([sys.argv[0]])
+    from sphpetsc.problem import SeepageProblem
+
+    return SeepageProblem(importlib.import_module(case).scene(**scene_kw), scheme=scheme)
+
+
 def ex6_quadratic_ratios(scheme, dx=0.02):
     """div(K grad H) / exact for H = xz, x^2, z^2 on the interior particles of the rotated
     tank (the mean over 0.3 < x < 0.5, 0.2 < z < 0.6 m), saturated."""
-    import petsc4py
-    petsc4py.init([sys.argv[0]])
-    import rainfall_slope as M
-    from sphpetsc.problem import SeepageProblem
-
-    pb = SeepageProblem(M.scene(variant="rotated", dx=dx), scheme=scheme)
+    pb = case_problem("rainfall_slope", scheme, variant="rotated", dx=dx)
     K, x = pb.ksat[0], pb.p.x
     inner = (x[:, 0] > 0.3) & (x[:, 0] < 0.5) & (x[:, 1] > 0.2) & (x[:, 1] < 0.6)
     out = pb.p.global_vector()
@@ -168,14 +175,8 @@ def ex6_quadratic_ratios(scheme, dx=0.02):
 def ex6_wall_flux(dx, scheme):
     """The water the SPH operator of the rotated tank (lattice ``dx``, no particles beyond
     the walls) puts through the left wall for H = a . x with (K a) . n = 0 there: per metre
-    of wall (0.2 < z < 0.6 m), relative to |K a|. Zero for a wall that imposes the
-    co-normal no-flow condition."""
-    import petsc4py
-    petsc4py.init([sys.argv[0]])
-    import rainfall_slope as M
-    from sphpetsc.problem import SeepageProblem
-
-    pb = SeepageProblem(M.scene(variant="rotated", dx=dx), scheme=scheme)
+    of wall (0.2 < z < 0.6 m), relative to |K a|. Zero for an operator that acts with K."""
+    pb = case_problem("rainfall_slope", scheme, variant="rotated", dx=dx)
     K, x = pb.ksat[0], pb.p.x
     a = np.array([-K[0, 1], K[0, 0]])
     st = pb.state(10.0 + x @ a - pb.gravity_z)  # saturated everywhere: k_r = 1
@@ -189,13 +190,7 @@ def ex6_wall_flux(dx, scheme):
 def saturated_dt(case, cfl=0.1, scheme="lian2021", **scene_kw):
     """Eq. (66)'s explicit step (``-seepage_cfl`` ``cfl``) for the saturated soil of a case's
     scene: the step the explicit integrator is held to wherever the soil is saturated."""
-    import importlib
-
-    import petsc4py
-    petsc4py.init([sys.argv[0]])
-    from sphpetsc.problem import SeepageProblem
-
-    pb = SeepageProblem(importlib.import_module(case).scene(**scene_kw), scheme=scheme)
+    pb = case_problem(case, scheme, **scene_kw)
     return pb.stable_dt(np.full(pb.p.n_local, 0.01), cfl)
 
 
