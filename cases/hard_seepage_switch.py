@@ -9,7 +9,7 @@ on while the water table behind it is high, and off once the level has fallen ba
 
 Bounds (maximum principle for H): 0.2 <= H <= 0.8 m (the face only removes water).
 Diagnostics: the seepage outflow in each output interval (on, then off). Reference: the same
-case explicit at half the CFL number (finer dt).
+case with Newton at a tenth of dt_max (finer dt).
 
 Run::
 
@@ -94,10 +94,12 @@ def diagnostics(sim, s, params):
 
 
 def reference(params):
-    """err(sim) = max |h - h_ref| (m), h_ref: the explicit leap-frog at half the CFL number
-    (a finer dt; the implicit solvers stall on this case, see TEST)."""
-    ref, _ = run(sys.modules[__name__], "explicit", None, {**params, "cfl": 0.05})
+    """err(sim) = max |h - h_ref| (m), h_ref: Newton at dt_max/10 (same particles), as the
+    other hard cases. Measured on TEST: it is 1.1e-4 m from the explicit leap-frog at half the
+    CFL number (5.8e-5 at dt_max/20: first order in dt), in 5 s against 21 s."""
+    dt_max = params.get("dt_max") or 0.01
+    ref, _ = run(sys.modules[__name__], "implicit", "newton", {**params, "dt_max": dt_max / 10})
     href = ref.h_final.copy()
     err = lambda sim: float(np.abs(sim.h_final - href).max())  # noqa: E731
-    err.what = "max |h − h_ref| (m); h_ref: explicit at C_CFL = 0.05"
+    err.what = "max |h − h_ref| (m); h_ref: Newton at dt_max/10"
     return err

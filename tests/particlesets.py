@@ -6,6 +6,8 @@ Voronoi); the production generator lives in :mod:`sphpetsc.generators`.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy.spatial import Voronoi
 
@@ -57,8 +59,15 @@ def _voronoi_cells(x):
 def lloyd_square(n_points: int, iterations: int = 15, seed: int = 0):
     """Random points in the unit square relaxed by Lloyd's algorithm (Table 2 of the paper).
 
-    Returns (x, V, h) with V the clipped Voronoi areas and h = 1.3 sqrt(V_max).
+    Returns (x, V, h) with V the clipped Voronoi areas and h = 1.3 sqrt(V_max). A set is made
+    once per test session (6,400 points take 20 s) and handed out as fresh copies.
     """
+    x, area, h = _lloyd_square(n_points, iterations, seed)
+    return x.copy(), area.copy(), h
+
+
+@functools.lru_cache(maxsize=None)
+def _lloyd_square(n_points: int, iterations: int, seed: int):
     rng = np.random.default_rng(seed)
     x = rng.uniform(0, 1, (n_points, 2))
     for _ in range(iterations):

@@ -111,6 +111,8 @@ ERR_TOL = {
     # max |h - h_ref| vs Newton at dt_max/10 (m): measured 6.7e-3 Picard, 7.9e-3 mod. Picard,
     # 1.7e-2 Newton
     "evaporation": 3e-2,
+    # max |h - h_ref| vs Newton at dt_max/10 (m): measured 1.2e-4 explicit, 6.9e-4 Picard,
+    # 9.4e-4 modified Picard, 9.3e-4 Newton
     "seepage_switch": 2e-2,
 }
 

@@ -53,14 +53,28 @@ def checked_value(boundary: str, kind: str, name: str, value: float, t: float) -
     return value
 
 
+_N_ARGS: dict = {}
+
+
 def _n_args(fn) -> int:
+    """Required positional arguments of a condition's callable (inspected once per callable:
+    ``inspect.signature`` on every step was 6 % of a small explicit run)."""
     import inspect
 
     try:
-        return len([p for p in inspect.signature(fn).parameters.values()
-                    if p.default is inspect.Parameter.empty])
+        return _N_ARGS[fn]
+    except (KeyError, TypeError):  # TypeError: an unhashable callable, inspected every time
+        pass
+    try:
+        n = len([p for p in inspect.signature(fn).parameters.values()
+                 if p.default is inspect.Parameter.empty])
     except (TypeError, ValueError):
-        return 1
+        n = 1
+    try:
+        _N_ARGS[fn] = n
+    except TypeError:
+        pass
+    return n
 
 
 @_register

@@ -98,6 +98,11 @@ SCENES = {"two_materials": two_materials, "two_particles": two_particles,
 def main(name, integrator, out, outdir=None):
     comm = MPI.COMM_WORLD
     sc = SCENES[name]()
+    if name == "one_sided" and integrator == "explicit":
+        # the explicit step of its saturated storage is ~2e-6 day (11,836 steps to 0.02 day,
+        # 11 s a run on 1 rank); its face stays inactive to 0.02 day either way (seepage_out
+        # 0), so a quarter of the horizon exercises the same collective paths
+        sc.output_times = np.array([0.0025, 0.005])
     kw = {"dt0": 1e-3, "dt_max": 2e-3} if integrator == "implicit" else {}
     if integrator == "implicit-rtol":  # steps by the time error (collective estimates)
         from petsc4py import PETSc
