@@ -279,8 +279,8 @@ class RunRecorder:
                 last = self.records[-1]
                 msg = (f"water balance error {err:.2e} exceeds -seepage_balance_tol {tol:g}: "
                        f"storage change {last['storage_change']:.6g} against net inflow "
-                       f"{last['net_inflow']:.6g} (m^{self.pb.p.dim - 1 if self.pb.p.dim > 1 else 1}"
-                       f" per unit width)")
+                       f"{last['net_inflow']:.6g} ("
+                       f"{ {1: 'm per unit area', 2: 'm^2 per unit width'}.get(self.pb.p.dim, 'm^3')})")
                 disc = summary.get("water_balance_error_discrete")
                 if disc is not None and disc <= tol and \
                         getattr(self.pb, "averaging", "arithmetic") == "harmonic":

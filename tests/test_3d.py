@@ -1,0 +1,221 @@
+"""Three dimensions (issue 14): operators in 3D, scenes extruded from 2D and 1D, 1/2/3 ranks.
+
+Unit (quadratic exactness), convergence order (lattices), regression against the 2D and 1D
+runs the extruded scenes come from, MPI equality, refusals.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import sphpetsc.sph.operators as ops
+from mpiutil import mpirun
+from sphpetsc.errors import InputError
+from sphpetsc.scene import Flux, PrescribedHead, Scene
+from sphpetsc.scene.examples import example1_column
+from sphpetsc.scene.extrude import extrude
+from sphpetsc.scene.materials import Material
+from sphpetsc.time import make_solver
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "cases"))
+
+
+def lattice3(n, jitter=0.0, seed=0):
+    """n³ cell centres of the unit cube (optionally jittered by ``jitter`` dx); V, h = 1.3 dx."""
+    dx = 1.0 / n
+    g = (np.arange(n) + 0.5) * dx
+    x = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    if jitter:
+        x = x + np.random.default_rng(seed).uniform(-jitter, jitter, x.shape) * dx
+    return x, np.full(len(x), dx ** 3), 1.3 * dx
+
+
+def rotated_tensor():
+    """k = diag(1, 0.3, 0.1) rotated about an axis in no coordinate plane: every one of the
+    six components is non-zero."""
+    axis = np.array([1.0, 2.0, 3.0]) / np.sqrt(14.0)
+    a = 0.7
+    K_ = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    R = np.eye(3) + np.sin(a) * K_ + (1 - np.cos(a)) * K_ @ K_
+    return R @ np.diag([1.0, 0.3, 0.1]) @ R.T
+
+
+# ---- unit: quadratic exactness --------------------------------------------------------------
+def test_second_derivatives_of_a_quadratic_in_3d():
+    """Components xx, yy, zz, xy, xz, yz. consistent: exact on every particle of a jittered
+    set; conservative: exact where the support is full (measured 1.0e-13); eq. (52) is not
+    (measured 0.30 off in the interior: the kernel's fourth moments)."""
+    x, V, h = lattice3(10, 0.2, seed=3)
+    q = 1 + x[:, 0] ** 2 + 2 * x[:, 1] * x[:, 2] + 0.5 * x[:, 2] ** 2 + x[:, 0] * x[:, 1] \
+        - x[:, 0] * x[:, 2]
+    exact = np.array([2.0, 0.0, 1.0, 1.0, -1.0, 2.0])
+    inner = (x.min(1) > 2.2 * h) & (x.max(1) < 1 - 2.2 * h)  # a full support (2h)
+    assert inner.sum() > 20
+    d2 = ops.second_derivatives(x, V, h, q, scheme="consistent")
+    assert d2.shape == (len(x), 6)
+    assert np.abs(d2 - exact).max() < 1e-9
+    d2 = ops.second_derivatives(x, V, h, q, scheme="conservative")
+    assert np.abs(d2[inner] - exact).max() < 1e-9
+    d2 = ops.second_derivatives(x, V, h, q, scheme="lian2021")
+    assert np.abs(d2[inner] - exact).max() > 0.1
+
+
+# ---- convergence order ------------------------------------------------------------------------
+@pytest.mark.parametrize("scheme", ["bui-nguyen", "lian2021"])
+def test_laplacian_is_second_order_on_3d_lattices(scheme):
+    """Measured at n = 8, 16, 32 (interior max error 5.9e-2, 1.5e-2, 3.9e-3): orders 1.94,
+    1.98 for both (on a lattice eq. 52's Laplacian is eq. 38's)."""
+    f = lambda x: np.sin(2 * x[:, 0]) * np.cos(x[:, 1]) * np.exp(0.5 * x[:, 2])  # noqa: E731
+    errs = []
+    for n in (8, 16, 32):
+        x, V, h = lattice3(n)
+        inner = (x.min(1) > 0.25) & (x.max(1) < 0.75)
+        if scheme == "bui-nguyen":
+            lap = ops.laplacian(x, V, h, f(x), scheme=scheme)
+        else:
+            lap = ops.second_derivatives(x, V, h, f(x), scheme=scheme)[:, :3].sum(1)
+        errs.append(np.abs(lap - (-4 - 1 + 0.25) * f(x))[inner].max())
+    orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all(orders > 1.8), (errs, orders)
+
+
+# ---- the seepage operator with a full 3x3 tensor --------------------------------------------
+def box3(n, K, jitter=0.0):
+    x, V, h = lattice3(n, jitter, seed=5)
+    z = x[:, 2]
+    sc = Scene(points=x, volumes=V, h=h, name="box3", boundaries={"bottom": z < 1.0 / n},
+               initial=lambda p: -p[:, 2], output_times=[0.01])
+    sc.set_material(0, Material(soil=None, k_sat=K, porosity=0.3, storage=1e-2, dim=3))
+    sc.add_condition("bottom", PrescribedHead(H=0.0))
+    return sc
+
+
+@pytest.mark.parametrize("scheme,exact", [("conservative", True), ("lian2021", False)])
+def test_rotated_tensor_in_3d(scheme, exact):
+    """div(K grad H) of the six quadratic heads with K rotated out of every coordinate plane,
+    assembled as PETSc Mats (the set-up check of SeepageProblem): conservative exact on every
+    full-support particle (measured: none off), eq. (52) off on most of them (and warns)."""
+    from sphpetsc.problem import SeepageProblem
+
+    pb = SeepageProblem(box3(10, rotated_tensor()), scheme=scheme)
+    rep = pb.discretisation["anisotropic_consistency"]
+    assert rep["particles_checked"] > 50
+    if exact:
+        assert rep["particles_off"] == 0 and rep["median_error"] < 1e-9, rep
+        assert not pb.warnings
+    else:
+        assert rep["particles_off"] > rep["particles_checked"] // 2, rep
+        assert any("misses div(K grad H)" in w for w in pb.warnings)
+
+
+# ---- regression: extruded scenes against the runs they come from ----------------------------
+def _exit_and_outflow(sim, s, dim, dx, length):
+    from sphpetsc.analysis.postprocess import seepage_exit_height
+
+    x, h = sim.p.x, sim.h_final
+    if dim == 3:
+        row = np.abs(x[:, 1] - 1.5 * dx) < 1e-9  # the middle row of three
+        x, h = x[row][:, [0, 2]], h[row]
+    return (seepage_exit_height(x, h, x_face=length, tol=0.75 * dx),
+            s["water_balance"][-1]["seepage_out"])
+
+
+def test_muskat_dam_extruded_in_y_matches_2d():
+    """Example 2 (lattice 0.18 m, 2 days, Newton) and the same dam extruded to three rows with
+    impervious front and back faces. Measured: exit 2.2154 / 2.2102 m (-0.24 %), seepage
+    outflow per unit width 4.1744 / 4.1390 m² (-0.85 %); 3D balance 1.0e-13; the three rows
+    agree to round-off (the heads do not depend on y)."""
+    import muskat_dam as M
+
+    dx = 0.18
+    out = {}
+    for dim in (2, 3):
+        sc = M.muskat_scene(dx=dx, t_end=2.0, out_every=2.0)
+        if dim == 3:
+            sc = extrude(sc, spacing=dx, n=3)
+        sim = make_solver(sc, integrator="implicit", method="newton")
+        s = sim.run(None)
+        assert s["status"] == "completed"
+        assert s["water_balance_error"] < 1e-10
+        out[dim] = _exit_and_outflow(sim, s, dim, dx, M.LENGTH)
+        if dim == 3:
+            x = sim.p.x
+            real = (x[:, 1] > 0) & (x[:, 1] < 3 * dx)
+            key = np.round(x[real][:, [0, 2]] / dx * 2).astype(int)
+            hh = sim.h_final[real]
+            for k in np.unique(key[:, 0] * 100000 + key[:, 1])[:50]:
+                sel = key[:, 0] * 100000 + key[:, 1] == k
+                assert np.ptp(hh[sel]) < 1e-9
+    (e2, q2), (e3, q3) = out[2], out[3]
+    assert abs(e3 - e2) < 0.01 * e2, (e2, e3)
+    assert abs(q3 / (3 * dx) - q2) < 0.01 * q2, (q2, q3 / (3 * dx))
+
+
+def _column(dx, dim):
+    sc = example1_column(q=0.1, dx=dx, t_end=1.0, n_out=1)
+    if dim == 3:
+        sc = extrude(extrude(sc, spacing=dx, n=3), spacing=dx, n=3)
+    sim = make_solver(sc, integrator="implicit", method="newton")
+    s = sim.run(None)
+    assert s["status"] == "completed" and s["water_balance_error"] < 1e-9
+    x, h = sim.p.x, sim.h_final
+    if dim == 3:
+        axis = (np.abs(x[:, 0] - 1.5 * dx) < 1e-9) & (np.abs(x[:, 1] - 1.5 * dx) < 1e-9)
+        x, h = x[axis], h[axis]
+    z = x[:, -1]
+    return z[np.argsort(z)], h[np.argsort(z)]
+
+
+def test_3d_column_converges_to_the_1d_example1():
+    """Example 1 (q = 0.1 m/day, 1 day, the paper's particle layout) as a 3 x 3 column of
+    extruded particles with impervious side walls against the 1D run: the largest head
+    difference on the axis was 5.4e-3, 2.9e-3, 1.5e-3 m at dx = 0.1, 0.05, 0.025 (first order:
+    the two layouts' O(dx) boundary errors differ) and 0.80e-3 m at 0.0125 (19,764 particles, 89 s)."""
+    diffs = []
+    for dx in (0.1, 0.05):
+        z1, h1 = _column(dx, 1)
+        z3, h3 = _column(dx, 3)
+        np.testing.assert_allclose(z3, z1, atol=1e-12)
+        diffs.append(np.abs(h3 - h1).max())
+    assert diffs[1] < 3.5e-3 and diffs[0] / diffs[1] > 1.6, diffs
+
+
+# ---- refusals ---------------------------------------------------------------------------------
+def test_extrude_refuses_what_it_cannot_do():
+    col = example1_column(q=0.1, dx=0.1, t_end=1.0, n_out=1)
+    with pytest.raises(InputError, match="rows"):
+        extrude(col, spacing=0.1, n=2)
+    with pytest.raises(InputError, match="face area"):
+        extrude(col, spacing=0.05, n=3)  # a flux through non-cubic cells
+    with pytest.raises(InputError, match="mirror images"):
+        extrude(example1_column(q=0.1, dx=0.1, t_end=1.0, n_out=1, boundary="reflected"),
+                spacing=0.1, n=3)
+    three = extrude(extrude(col, spacing=0.1, n=3), spacing=0.1, n=3)
+    assert three.dim == 3 and {"left", "right", "front", "back"} <= set(three.boundaries)
+    with pytest.raises(InputError, match="3D"):
+        extrude(three, spacing=0.1, n=3)
+    assert isinstance(Flux(q=0.1), Flux)
+
+
+# ---- MPI equality -----------------------------------------------------------------------------
+@pytest.mark.mpi
+def test_3d_runs_and_checks_equal_on_1_2_3_ranks(tmp_path):
+    """The extruded Muskat dam (Newton) and the rotated-tensor check on 1, 2 and 3 ranks: the
+    same heads to 1e-12 and the same operator report (its median is a collective bisection)."""
+    res = []
+    for n in (1, 2, 3):
+        out = tmp_path / f"r{n}.json"
+        mpirun(n, [str(ROOT / "tests" / "mpi_scripts" / "three_d.py"), str(out)], timeout=300)
+        res.append(json.loads(out.read_text()))
+    for r in res[1:]:
+        np.testing.assert_allclose(r["h"], res[0]["h"], rtol=0, atol=1e-12)
+        assert r["steps"] == res[0]["steps"]
+        assert r["report"]["particles_off"] == res[0]["report"]["particles_off"]
+        assert r["report"]["median_error"] == pytest.approx(res[0]["report"]["median_error"],
+                                                            rel=1e-9, abs=1e-12)
