@@ -15,7 +15,7 @@ export OPENBLAS_NUM_THREADS := 1
 DEBIAN_PACKAGES := python3-petsc4py python3-mpi4py openmpi-bin python3-scipy python3-h5py python3-h5py-mpi \
                    python3-matplotlib python3-shapely python3-venv python3-pip
 
-.PHONY: setup system venv test test-fast demo bench bench-large examples lint clean
+.PHONY: setup system venv test test-fast demo bench bench-large examples 3d lint clean
 
 setup: system venv
 
@@ -76,6 +76,10 @@ bench:
 # docs/img/ex3_*.png, ex4_*.png, ex5_*.png, ex6_*.png, fig15.png
 examples:
 	$(PY) bench/examples.py
+
+# issue 14, the 3D checks so far (about 10 minutes on 1 core): docs/3d.md
+3d:
+	$(PY) bench/three_d.py
 
 # issue 10 (about an hour on 2 cores, up to 4e6 particles and ~14 GB): docs/scaling.md
 bench-large:

@@ -181,7 +181,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 _DEFAULTS = dict(a=15.24, L=15.24, alpha=0.328, h_r=-15.24,
-                 theta_r=0.15, theta_s=0.45, Ks=0.864)
+                 theta_r=0.15, theta_s=0.45, Ks=0.864, b=0.0)
 _NMAX = 500000
 _CHUNK = 4000000
 
@@ -214,7 +214,11 @@ def _params(params):
     p["u_r"] = np.exp(p["alpha"] * p["h_r"])
     p["hb0"] = -np.expm1(p["alpha"] * p["h_r"])
     p["c"] = p["alpha"] * (p["theta_s"] - p["theta_r"]) / p["Ks"]
-    p["beta"] = np.sqrt(0.25 * p["alpha"] ** 2 + (np.pi / p["a"]) ** 2)
+    if p["b"] < 0:
+        raise ValueError("need b >= 0 (0: the 2D box)")
+    # 3D (b > 0): hb = sin(pi x/a) sin(pi y/b) f(z, t) puts (pi/b)^2 next to (pi/a)^2
+    p["beta"] = np.sqrt(0.25 * p["alpha"] ** 2 + (np.pi / p["a"]) ** 2
+                        + ((np.pi / p["b"]) ** 2 if p["b"] > 0 else 0.0))
     return p
 
 
@@ -411,6 +415,55 @@ def head(x, z, t, rtol=1e-10, nterms=None, **params):
     hb = hbar(x, z, t, rtol=rtol, nterms=nterms, **params)
     # hb >= 0 exactly; clip round-off so that h -> h_r on the dry walls
     return _to_head(np.maximum(hb, 0.0), p)
+
+
+def head3d(x, y, z, t, rtol=1e-10, nterms=None, b=15.24, **params):
+    """Transient pressure head of Tracy's 3D box 0 <= x <= a, 0 <= y <= b, 0 <= z <= L (m).
+
+    The top face holds h = (1/alpha) ln(exp(alpha h_r) + hb0 sin(pi x/a) sin(pi y/b)), the
+    other faces h_r. The transformed equation c u_t = u_xx + u_yy + u_zz + alpha u_z with
+    hb = sin(pi x/a) sin(pi y/b) f(z, t) gives f the 2D equation with (pi/a)^2 replaced by
+    (pi/a)^2 + (pi/b)^2: the 2D series (:func:`hbar`) with that ``beta`` times
+    sin(pi y/b). Its truncation bound holds as in 2D (|sin(pi y/b)| <= 1). Checked by
+    :func:`check3d`.
+    """
+    p = _params({**params, "b": b})
+    hb = hbar(x, z, t, rtol=rtol, nterms=nterms, **params, b=b) * np.sin(
+        np.pi * np.asarray(y, float) / p["b"])
+    return _to_head(np.maximum(hb, 0.0), p)
+
+
+def check3d(t=0.5, n=200, seed=1, **params):
+    """Residual of the 3D series in the transformed equation at ``n`` random interior points
+    (central differences of hb, step 1e-3 of the box), its boundary values and t -> 0.
+
+    Returns (max |c u_t - lap u - alpha u_z| / max |c u_t|, max boundary error in h (m),
+    max |h - h_r| at t = 1e-4 day in the lower half)."""
+    b = params.pop("b", 15.24)
+    p = _params({**params, "b": b})
+    rng = np.random.default_rng(seed)
+    a, L = p["a"], p["L"]
+    x, y, z = (rng.uniform(0.1, 0.9, n) * s for s in (a, b, L))
+    u = lambda X, Y, Z, T: np.exp(p["alpha"] * head3d(X, Y, Z, T, b=b, rtol=1e-13,  # noqa: E731
+                                                      **params))
+    e = 1e-3 * min(a, b, L)
+    dt = 1e-4 * t
+    ut = (u(x, y, z, t + dt) - u(x, y, z, t - dt)) / (2 * dt)
+    lap = sum((u(*(c + e * (k == i) for k, c in enumerate((x, y, z))), t)
+               - 2 * u(x, y, z, t)
+               + u(*(c - e * (k == i) for k, c in enumerate((x, y, z))), t)) / e ** 2
+              for i in range(3))
+    uz = (u(x, y, z + e, t) - u(x, y, z - e, t)) / (2 * e)
+    res = np.abs(p["c"] * ut - lap - p["alpha"] * uz).max() / np.abs(p["c"] * ut).max()
+    xs, ys = rng.uniform(0, a, n), rng.uniform(0, b, n)
+    top = np.log(p["u_r"] + p["hb0"] * np.sin(np.pi * xs / a) * np.sin(np.pi * ys / b)) \
+        / p["alpha"]
+    bnd = max(np.abs(head3d(xs, ys, np.full(n, L), t, b=b, **params) - top).max(),
+              np.abs(head3d(np.zeros(n), ys, z, t, b=b, **params) - p["h_r"]).max(),
+              np.abs(head3d(xs, np.full(n, b), z, t, b=b, **params) - p["h_r"]).max(),
+              np.abs(head3d(xs, ys, np.zeros(n), t, b=b, **params) - p["h_r"]).max())
+    early = np.abs(head3d(x, y, 0.5 * z, 1e-4, b=b, **params) - p["h_r"]).max()
+    return res, bnd, early
 
 
 def theta(h, **params):

@@ -219,3 +219,78 @@ def test_3d_runs_and_checks_equal_on_1_2_3_ranks(tmp_path):
         assert r["report"]["particles_off"] == res[0]["report"]["particles_off"]
         assert r["report"]["median_error"] == pytest.approx(res[0]["report"]["median_error"],
                                                             rel=1e-9, abs=1e-12)
+
+
+# ---- lattice boxes with images; the Tracy (2006) 3D exact transient ------------------------
+def test_box_images_reflect_through_faces_edges_and_corners():
+    """sphpetsc.scene.box: every image's midpoint with its soil particle lies on a face (an
+    edge or a corner for the images beyond two or three faces), and with reflected heads of a
+    linear H on all six faces a linear head is steady (the odd images continue it exactly,
+    corners included): measured drift 0 to round-off."""
+    from sphpetsc.scene.box import box
+    from sphpetsc.time import ImplicitSolver
+
+    faces = {f: "reflected" for f in ("top", "left", "right", "front", "back", "bottom")}
+    H = lambda x: 1.0 + 0.5 * x[:, 0] - 0.3 * x[:, 1] + 0.2 * x[:, 2]  # noqa: E731
+    sc = box((1.0, 0.8, 0.6), 0.1, faces=faces, name="linear_box", gravity=True,
+             initial=lambda x: H(x) - x[:, 2], output_times=[0.05])
+    img = np.flatnonzero(sc.mirror >= 0)
+    assert len(img) == 16 * 14 * 12 - 10 * 8 * 6
+    mid = 0.5 * (sc.points[img] + sc.points[sc.mirror[img]])
+    on = [np.isclose(mid[:, a], 0.0) | np.isclose(mid[:, a], L)
+          for a, L in enumerate((1.0, 0.8, 0.6))]
+    beyond = [(sc.points[img, a] < 0) | (sc.points[img, a] > L)
+              for a, L in enumerate((1.0, 0.8, 0.6))]
+    for a in range(3):  # on the face of every axis it lies beyond, and inside along the others
+        assert np.all(on[a] == beyond[a])
+    sc.set_material(0, Material(soil=None, k_sat=1.0, porosity=0.3, storage=1e-2, dim=3))
+    for f in faces:
+        sc.add_condition(f"{f}_layers", PrescribedHead(H=lambda t, x: H(x)))
+    sim = ImplicitSolver(sc, method="newton")
+    s = sim.run(None)
+    soil = ~sim.pb.mirror
+    drift = np.abs(sim.h_final[soil] + sim.p.x[soil, 2] - H(sim.p.x[soil])).max()
+    assert s["status"] == "completed" and drift < 1e-9, drift
+
+
+def test_tracy_3d_converges_to_the_exact_solution():
+    """cases/tracy_3d.py at t = 0.5 day against bench/tracy2006.head3d (checked there against
+    the 3D equation): max error 8.30 % and 5.37 % of the head range at dx 1.524 and 1.016 m
+    (order 1.07; docs/3d.md continues the ladder), balance 5e-12."""
+    sys.path.insert(0, str(ROOT / "bench"))
+    try:
+        import tracy2006 as X
+        import tracy_3d as T
+    finally:
+        sys.path.remove(str(ROOT / "bench"))
+    errs = []
+    for dx in (1.524, 1.016):
+        sim = T.setup(dx=dx, t_end=0.5)
+        s = sim.run(None)
+        assert s["water_balance_error"] < 1e-10
+        soil = ~sim.pb.mirror & ~sim.pb.fixed
+        x = sim.p.x[soil]
+        exact = X.head3d(x[:, 0], x[:, 1], x[:, 2], 0.5, b=T.SIDE)
+        errs.append(np.abs(sim.h_final[soil] - exact).max() / -T.H_R)
+    assert errs[1] < 0.06 and errs[1] < 0.75 * errs[0], errs
+
+
+def test_free_surface_of_eq68_in_3d_is_the_outer_layer():
+    """Eq. (68) D_surf on a free 3D lattice (h = 1.3 dx, cubic kernel): measured 0.768 on the
+    first row of a face, 0.589 on an edge, 0.451 at a corner, 0.990 on the second row (0.976 where that
+    row meets a second face) and 0.997 inside (2D: 0.763, 0.580, 0.990, 1.000), so the 2D
+    threshold 0.95 flags exactly the outer layer in 3D too, with a margin both ways."""
+    from sphpetsc.problem import SeepageProblem
+    from sphpetsc.scene.box import box
+
+    n = 10
+    sc = box((1.0, 1.0, 1.0), 1.0 / n, name="free_box", initial=lambda x: -x[:, 2],
+             output_times=[0.01])
+    sc.set_material(0, Material(soil=None, k_sat=1.0, porosity=0.3, storage=1e-2, dim=3))
+    sc.add_condition("bottom", PrescribedHead(H=0.0))
+    pb = SeepageProblem(sc)
+    idx = np.round(pb.p.x * n - 0.5).astype(int)
+    outer = ((idx == 0) | (idx == n - 1)).any(axis=1)
+    np.testing.assert_array_equal(np.asarray(pb.free_surface, bool), outer)
+    d = pb.ops.dsurf
+    assert d[outer].max() < 0.8 and d[~outer].min() > 0.97

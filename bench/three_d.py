@@ -1,0 +1,263 @@
+"""3D measurements (issue 14) for docs/3d.md: every figure of that page comes from one run of
+this script (``make 3d``; about 15 minutes on one core).
+
+* Tracy (2006) 3D exact transient (``cases/tracy_3d.py`` against ``bench/tracy2006.head3d``)
+  at four spacings: error in head, as a fraction of the head range |h_r|, and orders;
+* the 3D column (Example 1 extruded twice, 3 x 3 particles across) against the 1D column;
+* the Muskat dam extruded in y against the 2D dam: exit height, outflow per unit width;
+* the seepage operator with a permeability tensor rotated out of every coordinate plane.
+
+Usage::
+
+    .venv/bin/python bench/three_d.py [--quick] [--doc docs/3d.md]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(ROOT / "cases"), str(ROOT / "bench"), str(ROOT / "tests")]
+
+
+def orders(dxs, errs):
+    e = np.asarray(errs, float)
+    h = np.asarray(dxs, float)
+    return [float(np.log(e[i] / e[i + 1]) / np.log(h[i] / h[i + 1])) for i in range(len(e) - 1)]
+
+
+def tracy(dxs, t_end=0.5):
+    import tracy2006 as X
+    import tracy_3d as T
+
+    rows = []
+    for dx in dxs:
+        t0 = time.perf_counter()
+        sim = T.setup(dx=dx, t_end=t_end)
+        s = sim.run(None)
+        wall = time.perf_counter() - t0
+        soil = ~sim.pb.mirror & ~sim.pb.fixed
+        x = sim.p.x[soil]
+        ex = X.head3d(x[:, 0], x[:, 1], x[:, 2], t_end, b=T.SIDE)
+        e = np.abs(sim.h_final[soil] - ex)
+        far = x[:, 2] < T.SIDE - 2.0  # 2 m or more below the top face (its corner layer)
+        rows.append(dict(dx=dx, n=sim.p.n_global, steps=s["steps"], wall=wall,
+                         max=float(e.max() / -T.H_R), rms=float(np.sqrt((e ** 2).mean()) / -T.H_R),
+                         far=float(e[far].max() / -T.H_R), balance=s["water_balance_error"]))
+        print("tracy", rows[-1], flush=True)
+    return rows
+
+
+def column(dxs):
+    from test_3d import _column
+
+    rows = []
+    for dx in dxs:
+        t0 = time.perf_counter()
+        z1, h1 = _column(dx, 1)
+        w1 = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        z3, h3 = _column(dx, 3)
+        w3 = time.perf_counter() - t0
+        rows.append(dict(dx=dx, diff=float(np.abs(h3 - h1).max()), w1=w1, w3=w3,
+                         n3=(3 + 6) ** 2 * len(z1)))
+        print("column", rows[-1], flush=True)
+    return rows
+
+
+def muskat(dxs, t_end=5.0):
+    import muskat_dam as M
+    from test_3d import _exit_and_outflow
+
+    from sphpetsc.scene.extrude import extrude
+    from sphpetsc.time import make_solver
+
+    rows = []
+    for dx in dxs:
+        r = {"dx": dx}
+        for dim in (2, 3):
+            sc = M.muskat_scene(dx=dx, t_end=t_end, out_every=t_end)
+            if dim == 3:
+                sc = extrude(sc, spacing=dx, n=3)
+            t0 = time.perf_counter()
+            sim = make_solver(sc, integrator="implicit", method="newton")
+            s = sim.run(None)
+            ez, q = _exit_and_outflow(sim, s, dim, dx, M.LENGTH)
+            r[dim] = dict(exit=ez, q=q / (3 * dx) if dim == 3 else q, n=sim.p.n_global,
+                          wall=time.perf_counter() - t0, balance=s["water_balance_error"],
+                          steps=s["steps"])
+        rows.append(r)
+        print("muskat", r, flush=True)
+    return rows
+
+
+def rotated():
+    from test_3d import box3, rotated_tensor
+
+    from sphpetsc.problem import SeepageProblem
+
+    out = {}
+    for scheme in ("conservative", "lian2021"):
+        pb = SeepageProblem(box3(10, rotated_tensor()), scheme=scheme)
+        out[scheme] = pb.discretisation["anisotropic_consistency"]
+        print("rotated", scheme, out[scheme], flush=True)
+    return out
+
+
+def surface():
+    """Eq. (68) D_surf on a free 10^3 lattice box, by position (library operators)."""
+    from sphpetsc.problem import SeepageProblem
+    from sphpetsc.scene import PrescribedHead
+    from sphpetsc.scene.box import box
+    from sphpetsc.scene.materials import Material
+
+    n = 10
+    sc = box((1.0, 1.0, 1.0), 1.0 / n, name="free_box", initial=lambda x: -x[:, 2],
+             output_times=[0.01])
+    sc.set_material(0, Material(soil=None, k_sat=1.0, porosity=0.3, storage=1e-2, dim=3))
+    sc.add_condition("bottom", PrescribedHead(H=0.0))
+    pb = SeepageProblem(sc)
+    idx = np.round(pb.p.x * n - 0.5).astype(int)
+    dist = np.minimum(idx, n - 1 - idx)
+    rows0 = (dist == 0).sum(1)  # on how many faces' first row
+    rows1 = (dist == 1).sum(1)
+    d = pb.ops.dsurf
+    fs = np.asarray(pb.free_surface, bool)
+    cases = {"inside (third row or deeper from every face)": (dist >= 2).all(1),
+             "first row of one face": rows0 == 1,
+             "edge (first row of two faces)": rows0 == 2,
+             "corner (first row of three faces)": rows0 == 3,
+             "second row of one face": (rows0 == 0) & (rows1 == 1),
+             "second row of two faces": (rows0 == 0) & (rows1 == 2),
+             "second row of three faces": (rows0 == 0) & (rows1 == 3)}
+    out = {k: dict(n=int(m.sum()), dmin=float(d[m].min()), dmax=float(d[m].max()),
+                   flagged=int(fs[m].sum())) for k, m in cases.items() if m.any()}
+    print("surface", out, flush=True)
+    return out
+
+
+def write(doc, tr, col, mus, rot, surf):
+    L = ["# Three dimensions", "",
+         "Generated by `bench/three_d.py` (`make 3d`); every number below was measured in that run, "
+         "on one rank of this machine. Issue 14 is open: this page covers what exists so far, "
+         "3D operators, scenes extruded from 2D and 1D ones (`sphpetsc.scene.extrude`), lattice "
+         "boxes with images across their faces (`sphpetsc.scene.box`), and the checks below.", "",
+         "## Tracy (2006) in 3D: an exact transient", "",
+         "`cases/tracy_3d.py`: the 15.24 m cube of Gardner soil, dry at h_r = −15.24 m, the top face "
+         "wetted to h = ln(e^(α h_r) + (1 − e^(α h_r)) sin(πx/a) sin(πy/b))/α, the other faces at h_r; "
+         "reflected-head images across all six faces; Crank–Nicolson, Newton, error-controlled "
+         "steps (rtol 1e-2); t = 0.5 day. The exact solution is `bench/tracy2006.head3d`: the 2D "
+         "series with β² = α²/4 + (π/a)² + (π/b)², times sin(πy/b). `tracy2006.check3d` puts it "
+         "into the transformed 3D equation c u_t = Δu + α u_z at 200 random interior points: the "
+         "relative residual of central differences is 3.1e-6, 7.8e-7, 2.0e-7 for steps of 1e-3, "
+         "5e-4, 2.5e-4 of the box (it falls 4× per halving: the finite differences' own error), "
+         "and the boundary values hold to 4e-14 m.", "",
+         "Errors as fractions of the head range |h_r| (the range of h over the box at t > 0); "
+         "*far from the top*: the particles 2 m or more below the top face, away from the "
+         "logarithmic corner layer of the top head (3 cm wide, see bench/tracy2006.py).", "",
+         "| dx [m] | particles (with images) | steps | max error | RMS error | max error, far from the top | balance | wall [s] |",
+         "|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in tr:
+        L.append(f"| {r['dx']:g} | {r['n']:,} | {r['steps']} | {100 * r['max']:.2f} % | "
+                 f"{100 * r['rms']:.2f} % | {100 * r['far']:.2f} % | {r['balance']:.1e} | "
+                 f"{r['wall']:.1f} |")
+    dxs = [r["dx"] for r in tr]
+    L += ["", "Observed orders: max " + ", ".join(f"{o:.2f}" for o in orders(dxs, [r["max"] for r in tr]))
+          + "; RMS " + ", ".join(f"{o:.2f}" for o in orders(dxs, [r["rms"] for r in tr]))
+          + "; far from the top " + ", ".join(f"{o:.2f}" for o in orders(dxs, [r["far"] for r in tr]))
+          + ". The 2D box of docs/time-accuracy.md has 4.31 % (dx 0.76) and 1.89 % (0.38) in "
+          "the same measure." + (" In every run the largest error lies 2 m or more below the "
+                                 "top face, not in its corner layer." if all(
+                                     r["far"] == r["max"] for r in tr) else ""), "",
+          "## The 3D column against the 1D Example 1", "",
+          "Example 1 (q = 0.1 m/day, 1 day, the paper's particle layout with three prescribed "
+          "layers below the water table) extruded twice: 3 × 3 particles across, impervious side "
+          "walls of mirror particles. Largest head difference along the axis against the 1D run:", "",
+          "| dx [m] | 3D particles | max abs(h_3D − h_1D) [m] | 1D wall [s] | 3D wall [s] |",
+          "|---:|---:|---:|---:|---:|"]
+    for r in col:
+        L.append(f"| {r['dx']:g} | {r['n3']:,} | {r['diff']:.2e} | {r['w1']:.1f} | {r['w3']:.1f} |")
+    L += ["", "Orders " + ", ".join(f"{o:.2f}" for o in orders([r["dx"] for r in col],
+                                                                [r["diff"] for r in col]))
+          + ": the two runs are the same problem with different kernels; their O(dx) boundary "
+          "errors (the layout's full-volume boundary particles, issue 11) differ, so they meet "
+          "at first order.", "",
+          "## The Muskat dam extruded in y against the 2D dam", "",
+          "`cases/muskat_dam_3d.py`: the lattice dam of Example 2 copied to three rows along y "
+          "with impervious front and back faces, Newton to 5 days (steady). Discharge: the "
+          "seepage outflow booked to 5 days per unit width.", "",
+          "| dx [m] | 2D particles | 3D particles | exit 2D [m] | exit 3D [m] | difference | "
+          "outflow 2D [m²] | outflow 3D per width [m²] | difference | 3D balance | 3D wall [s] |",
+          "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in mus:
+        a, b = r[2], r[3]
+        L.append(f"| {r['dx']:g} | {a['n']:,} | {b['n']:,} | {a['exit']:.4f} | {b['exit']:.4f} | "
+                 f"{100 * (b['exit'] / a['exit'] - 1):+.2f} % | {a['q']:.4f} | {b['q']:.4f} | "
+                 f"{100 * (b['q'] / a['q'] - 1):+.2f} % | {b['balance']:.1e} | {b['wall']:.1f} |")
+    L += ["", "## The seepage operator with a tensor rotated out of every plane", "",
+          "k = diag(1, 0.3, 0.1) rotated by 0.7 rad about (1, 2, 3)/√14 (all six components "
+          "non-zero), a 10³ lattice box (free faces, a prescribed-head bottom): SeepageProblem's "
+          "set-up check applies eq. (57) to the six quadratic heads x_m x_n on the particles "
+          "with a full support.", "",
+          "| scheme | particles checked | off by more than 1 % of 2abs(K) | median error |",
+          "|---|---:|---:|---:|"]
+    for k, v in rot.items():
+        L.append(f"| {k} | {v['particles_checked']} | {v['particles_off']} | "
+                 f"{v['median_error']:.2e} |")
+    L += ["", "## Free surface (eq. 68) in 3D", "",
+          "D_surf = Σ_j V_j W_ij (self included) on a free 10³ lattice box (h = 1.3 dx, cubic "
+          "kernel), from the library's operators; *flagged*: below the threshold 0.95 that 2D "
+          "uses (2D lattice: 0.763 on a face's first row, 0.990 on its second).", "",
+          "| particles | count | D_surf min | D_surf max | flagged as free surface |",
+          "|---|---:|---:|---:|---:|"]
+    for k, v in surf.items():
+        L.append(f"| {k} | {v['n']} | {v['dmin']:.4f} | {v['dmax']:.4f} | {v['flagged']} |")
+    L += ["", "The 2D threshold separates the outer layer from the rest in 3D as well.", "",
+          "## Not yet (issue 14)", "",
+          "- 3D geometry beyond boxes and extruded 2D scenes: no valley dam, no 3D Voronoi/Lloyd "
+          "particles, no multi-resolution in 3D;",
+          "- the free-surface threshold on disordered 3D sets (only lattices are measured);",
+          "- flux and seepage conditions on images cannot be extruded (their face source needs "
+          "each image's depth to its own face);",
+          "- no 3D dam of 10⁶ particles yet.", ""]
+    Path(doc).write_text("\n".join(L))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--doc", default=str(ROOT / "docs" / "3d.md"))
+    ap.add_argument("--from-json", default=None,
+                    help="rewrite the page from a saved run (out/bench_three_d.json)")
+    a = ap.parse_args()
+    if a.from_json:
+        import json
+
+        res = json.loads(Path(a.from_json).read_text())
+        mus = [{"dx": r["dx"], 2: r["2"], 3: r["3"]} for r in res["muskat"]]
+        write(a.doc, res["tracy"], res["column"], mus, res["rotated"], res["surface"])
+        return
+    if a.quick:
+        tr = tracy([1.524, 1.016])
+        col = column([0.1, 0.05])
+        mus = muskat([0.18], t_end=2.0)
+    else:
+        tr = tracy([1.524, 1.016, 0.762, 0.508])
+        col = column([0.1, 0.05, 0.025, 0.0125])
+        mus = muskat([0.18, 0.09])
+    import json
+
+    res = dict(tracy=tr, column=col, muskat=mus, rotated=rotated(), surface=surface())
+    out = ROOT / "out" / "bench_three_d.json"
+    out.parent.mkdir(exist_ok=True)
+    out.write_text(json.dumps(res, default=str))
+    write(a.doc, res["tracy"], res["column"], res["muskat"], res["rotated"], res["surface"])
+
+
+if __name__ == "__main__":
+    main()
