@@ -298,8 +298,10 @@ class SeepageProblem(ImageBoundaries):
         :math:`\mathcal D^{xx} + \mathcal D^{zz}`: for an anisotropic K those schemes act with
         another permeability (measured on a 0.025 m lattice with h = 1.3 dx, k_x = 0.4 k_z:
         the x term 10 % low; rotated by 30 degrees, the cross term 14 % low, whatever dx).
-        ``conservative`` and ``consistent`` are exact for quadratics. More than half of those
-        particles off by more than :attr:`ANISOTROPIC_TOL` of :math:`2|K|`: a warning."""
+        ``conservative`` is exact for quadratics; so is ``consistent`` on rows away from the
+        eq. (72) surface band (rows with a band pair take eq. 39's weights: on a small box with
+        free faces it then gives eq. 52's numbers). More than half of those particles off by
+        more than :attr:`ANISOTROPIC_TOL` of :math:`2|K|`: a warning."""
         if not self.anisotropic:
             return "not checked: every material is isotropic"
         p, comm, d = self.p, self.comm, self.p.dim
