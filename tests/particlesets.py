@@ -34,25 +34,29 @@ def _voronoi_cells(x):
     """Areas and centroids of the Voronoi cells of x clipped to the unit square (mirroring)."""
     n = len(x)
     mirrors = [x]
+    margin = min(1.0, 10.0 / np.sqrt(n))  # ten mean spacings: a cell reaches no farther
     for axis in range(2):
         for side in (0.0, 1.0):
-            y = x.copy()
+            y = x[np.abs(x[:, axis] - side) < margin].copy()
             y[:, axis] = 2 * side - y[:, axis]
             mirrors.append(y)
     vor = Voronoi(np.concatenate(mirrors))
-    area = np.empty(n)
-    cen = np.empty((n, 2))
-    for i in range(n):
-        reg = vor.regions[vor.point_region[i]]
-        p = vor.vertices[reg]
-        c = p.mean(axis=0)
-        ang = np.arctan2(p[:, 1] - c[1], p[:, 0] - c[0])
-        p = p[np.argsort(ang)]
-        q = np.roll(p, -1, axis=0)
-        cross = p[:, 0] * q[:, 1] - q[:, 0] * p[:, 1]
-        a = 0.5 * cross.sum()
-        area[i] = a
-        cen[i] = ((p + q) * cross[:, None]).sum(axis=0) / (6 * a)
+    regions = [vor.regions[vor.point_region[i]] for i in range(n)]
+    m = max(len(r) for r in regions)
+    idx = np.array([r + [r[0]] * (m - len(r)) for r in regions])  # padded by repeats
+    valid = np.array([[k < len(r) for k in range(m)] for r in regions])
+    p = vor.vertices[idx]  # (n, m, 2)
+    c = (p * valid[..., None]).sum(axis=1) / valid.sum(axis=1)[:, None]
+    ang = np.arctan2(p[..., 1] - c[:, None, 1], p[..., 0] - c[:, None, 0])
+    ang = np.where(valid, ang, np.inf)  # padding sorts last
+    order = np.argsort(ang, axis=1)
+    p = np.take_along_axis(p, order[..., None], axis=1)
+    cnt = valid.sum(axis=1)
+    nxt = (np.arange(m)[None, :] + 1) % cnt[:, None]  # the next vertex, wrapping per cell
+    q = np.take_along_axis(p, nxt[..., None], axis=1)
+    cross = (p[..., 0] * q[..., 1] - q[..., 0] * p[..., 1]) * (np.arange(m)[None, :] < cnt[:, None])
+    area = 0.5 * cross.sum(axis=1)
+    cen = ((p + q) * cross[..., None]).sum(axis=1) / (6 * area)[:, None]
     return area, cen
 
 

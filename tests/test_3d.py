@@ -176,14 +176,15 @@ def test_3d_column_converges_to_the_1d_example1():
     """Example 1 (q = 0.1 m/day, 1 day, the paper's particle layout) as a 3 x 3 column of
     extruded particles with impervious side walls against the 1D run: the largest head
     difference on the axis was 5.4e-3, 2.9e-3, 1.5e-3 m at dx = 0.1, 0.05, 0.025 (first order:
-    the two layouts' O(dx) boundary errors differ) and 0.80e-3 m at 0.0125 (19,764 particles, 89 s)."""
+    the two layouts' O(dx) boundary errors differ) and 0.80e-3 m at 0.0125 (19,764 particles, 89 s;
+    docs/3d.md). Here dx = 0.2 and 0.1 (9.0e-3 and 5.4e-3 m), to keep make test short."""
     diffs = []
-    for dx in (0.1, 0.05):
+    for dx in (0.2, 0.1):
         z1, h1 = _column(dx, 1)
         z3, h3 = _column(dx, 3)
         np.testing.assert_allclose(z3, z1, atol=1e-12)
         diffs.append(np.abs(h3 - h1).max())
-    assert diffs[1] < 3.5e-3 and diffs[0] / diffs[1] > 1.6, diffs
+    assert diffs[1] < 6e-3 and diffs[0] / diffs[1] > 1.5, diffs
 
 
 # ---- refusals ---------------------------------------------------------------------------------
@@ -255,8 +256,8 @@ def test_box_images_reflect_through_faces_edges_and_corners():
 
 def test_tracy_3d_converges_to_the_exact_solution():
     """cases/tracy_3d.py at t = 0.5 day against bench/tracy2006.head3d (checked there against
-    the 3D equation): max error 8.30 % and 5.37 % of the head range at dx 1.524 and 1.016 m
-    (order 1.07; docs/3d.md continues the ladder), balance 5e-12."""
+    the 3D equation): max error 10.42 % and 8.30 % of the head range at dx 1.905 and 1.524 m
+    (order 1.02; docs/3d.md continues the ladder to 2.03 % at 0.508 m), balance 5e-12."""
     sys.path.insert(0, str(ROOT / "bench"))
     try:
         import tracy2006 as X
@@ -264,7 +265,7 @@ def test_tracy_3d_converges_to_the_exact_solution():
     finally:
         sys.path.remove(str(ROOT / "bench"))
     errs = []
-    for dx in (1.524, 1.016):
+    for dx in (1.905, 1.524):
         sim = T.setup(dx=dx, t_end=0.5)
         s = sim.run(None)
         assert s["water_balance_error"] < 1e-10
@@ -272,7 +273,7 @@ def test_tracy_3d_converges_to_the_exact_solution():
         x = sim.p.x[soil]
         exact = X.head3d(x[:, 0], x[:, 1], x[:, 2], 0.5, b=T.SIDE)
         errs.append(np.abs(sim.h_final[soil] - exact).max() / -T.H_R)
-    assert errs[1] < 0.06 and errs[1] < 0.75 * errs[0], errs
+    assert errs[1] < 0.09 and errs[1] < 0.85 * errs[0], errs
 
 
 def test_free_surface_of_eq68_in_3d_is_the_outer_layer():

@@ -23,7 +23,7 @@ from sphpetsc.scene.extrude import extrude  # noqa: E402
 from sphpetsc.time import make_solver  # noqa: E402
 
 comm = MPI.COMM_WORLD
-sc = extrude(M.muskat_scene(dx=0.18, t_end=0.5, out_every=0.5), spacing=0.18, n=3)
+sc = extrude(M.muskat_scene(dx=0.18, t_end=0.2, out_every=0.2), spacing=0.18, n=3)
 sim = make_solver(sc, integrator="implicit", method="newton", comm=comm)
 s = sim.run(None)
 p = sim.p
