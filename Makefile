@@ -15,7 +15,7 @@ export OPENBLAS_NUM_THREADS := 1
 DEBIAN_PACKAGES := python3-petsc4py python3-mpi4py openmpi-bin python3-scipy python3-h5py python3-h5py-mpi \
                    python3-matplotlib python3-shapely python3-venv python3-pip
 
-.PHONY: setup system venv test test-fast demo bench bench-large examples 3d lint clean
+.PHONY: setup system venv test test-slow test-fast demo bench bench-large examples 3d lint clean
 
 setup: system venv
 
@@ -45,7 +45,11 @@ venv:
 	$(PY) -c "import sphpetsc, petsc4py, numpy; print('sphpetsc', sphpetsc.__version__, 'petsc4py', petsc4py.__version__, 'numpy', numpy.__version__)"
 
 test:
-	$(PY) -m pytest -q -rs tests
+	$(PY) -m pytest -q -rs -m "not slow" tests
+
+# the long validation runs (tests/conftest.py SLOW: about 90 s on 2 cores); CI runs both
+test-slow:
+	$(PY) -m pytest -q -rs -m slow tests
 
 test-fast:
 	$(PY) -m pytest -q -m "not mpi and not slow" tests
