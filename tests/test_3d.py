@@ -295,3 +295,30 @@ def test_free_surface_of_eq68_in_3d_is_the_outer_layer():
     np.testing.assert_array_equal(np.asarray(pb.free_surface, bool), outer)
     d = pb.ops.dsurf
     assert d[outer].max() < 0.8 and d[~outer].min() > 0.97
+
+
+def test_ponding_switch_in_3d_matches_1d():
+    """Example 1 with q = 2 m/day (twice k_sat) for 0.5 day: the top ponds and the excess
+    runs off. The 3 x 3 column extruded from the 1D one (dx 0.1) books the same rain per unit
+    area and a runoff within 2 % of the 1D run's (measured 0.3800 against 0.3764 m), heads
+    within 5e-3 m (measured 3.3e-3)."""
+    out = {}
+    for dim in (1, 3):
+        sc = example1_column(q=2.0, dx=0.1, t_end=0.5, n_out=1)
+        if dim == 3:
+            sc = extrude(extrude(sc, spacing=0.1, n=3), spacing=0.1, n=3)
+        sim = make_solver(sc, integrator="implicit", method="newton")
+        s = sim.run(None)
+        b = s["water_balance"][-1]
+        area = 1.0 if dim == 1 else 0.3 * 0.3
+        x, h = sim.p.x, sim.h_final
+        if dim == 3:
+            axis = (np.abs(x[:, 0] - 0.15) < 1e-9) & (np.abs(x[:, 1] - 0.15) < 1e-9)
+            x, h = x[axis], h[axis]
+        o = np.argsort(x[:, -1])
+        out[dim] = (b["flux_in"] / area, b["runoff"] / area, h[o], s["water_balance_error"])
+    (f1, r1, h1, _), (f3, r3, h3, e3) = out[1], out[3]
+    assert abs(f3 - f1) < 1e-12 and r1 > 0.3
+    assert abs(r3 - r1) < 0.02 * r1, (r1, r3)
+    assert np.abs(h3 - h1).max() < 5e-3
+    assert e3 < 1e-9
