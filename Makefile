@@ -47,7 +47,7 @@ venv:
 test:
 	$(PY) -m pytest -q -rs -m "not slow" tests
 
-# the long validation runs (tests/conftest.py SLOW: about 90 s on 2 cores); CI runs both
+# the long validation runs (tests/conftest.py SLOW: 47 s to about 100 s on 2 cores); CI runs both
 test-slow:
 	$(PY) -m pytest -q -rs -m slow tests
 

@@ -6,7 +6,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 import pytest  # noqa: E402
 
 #: the long validation runs, marked ``slow``: ``make test`` leaves them out, ``make test-slow``
-#: runs them (CI runs both). Measured on 2 cores: about 90 s together.
+#: runs them (CI runs both): 47 s in the CI run where make test took 4 min 16 s, up to about
+#: 100 s when the machine is slow (26 + 23 + 17 + 30 s measured one by one on such a day).
 SLOW = {
     # the hard case whose every integrator runs thousands of steps (Picard 2,471, explicit 14,136)
     "tests/test_hard_cases.py": ("seepage_switch",),
