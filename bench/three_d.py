@@ -111,17 +111,10 @@ def rotated():
 
 def surface():
     """Eq. (68) D_surf on a free 10^3 lattice box, by position (library operators)."""
-    from sphpetsc.problem import SeepageProblem
-    from sphpetsc.scene import PrescribedHead
-    from sphpetsc.scene.box import box
-    from sphpetsc.scene.materials import Material
+    from test_3d import free_box_problem
 
     n = 10
-    sc = box((1.0, 1.0, 1.0), 1.0 / n, name="free_box", initial=lambda x: -x[:, 2],
-             output_times=[0.01])
-    sc.set_material(0, Material(soil=None, k_sat=1.0, porosity=0.3, storage=1e-2, dim=3))
-    sc.add_condition("bottom", PrescribedHead(H=0.0))
-    pb = SeepageProblem(sc)
+    pb = free_box_problem(n)
     idx = np.round(pb.p.x * n - 0.5).astype(int)
     dist = np.minimum(idx, n - 1 - idx)
     rows0 = (dist == 0).sum(1)  # on how many faces' first row

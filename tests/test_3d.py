@@ -276,20 +276,26 @@ def test_tracy_3d_converges_to_the_exact_solution():
     assert errs[1] < 0.09 and errs[1] < 0.85 * errs[0], errs
 
 
+def free_box_problem(n):
+    """The SeepageProblem of a free n^3 lattice unit cube (no images; a prescribed-head bottom
+    row, saturated, k = 1): the eq. (68) measurements here and in bench/three_d.py."""
+    from sphpetsc.problem import SeepageProblem
+    from sphpetsc.scene.box import box
+
+    sc = box((1.0, 1.0, 1.0), 1.0 / n, name="free_box", initial=lambda x: -x[:, 2],
+             output_times=[0.01])
+    sc.set_material(0, Material(soil=None, k_sat=1.0, porosity=0.3, storage=1e-2, dim=3))
+    sc.add_condition("bottom", PrescribedHead(H=0.0))
+    return SeepageProblem(sc)
+
+
 def test_free_surface_of_eq68_in_3d_is_the_outer_layer():
     """Eq. (68) D_surf on a free 3D lattice (h = 1.3 dx, cubic kernel): measured 0.768 on the
     first row of a face, 0.589 on an edge, 0.451 at a corner, 0.990 on the second row (0.976 where that
     row meets a second face) and 0.997 inside (2D: 0.763, 0.580, 0.990, 1.000), so the 2D
     threshold 0.95 flags exactly the outer layer in 3D too, with a margin both ways."""
-    from sphpetsc.problem import SeepageProblem
-    from sphpetsc.scene.box import box
-
     n = 10
-    sc = box((1.0, 1.0, 1.0), 1.0 / n, name="free_box", initial=lambda x: -x[:, 2],
-             output_times=[0.01])
-    sc.set_material(0, Material(soil=None, k_sat=1.0, porosity=0.3, storage=1e-2, dim=3))
-    sc.add_condition("bottom", PrescribedHead(H=0.0))
-    pb = SeepageProblem(sc)
+    pb = free_box_problem(n)
     idx = np.round(pb.p.x * n - 0.5).astype(int)
     outer = ((idx == 0) | (idx == n - 1)).any(axis=1)
     np.testing.assert_array_equal(np.asarray(pb.free_surface, bool), outer)
