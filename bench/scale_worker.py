@@ -135,7 +135,12 @@ def main():
         res["particles"] = pb.p.n_global
         res["pairs_per_particle"] = pb.ops.n_pairs / pb.p.n_global
         # where the bytes go (this rank; MAX over ranks)
-        mats = pb.ops.G + list(pb.ops.W.values())
+        # the operator Mats held after the set-up: G_x, G_y, W; or, with the gradient
+        # streamed (-seepage_gradient_storage, auto from 5e5 particles), W and W_H
+        streamed = not pb.ops.gradients_held
+        mats = list(pb.ops.W.values()) + ([pb.ops._WH] if streamed else list(pb.ops.G))
+        res["gradient_storage"] = "stream" if streamed else "mats"
+        res["mat_label"] = "W, W_H; G streamed" if streamed else "G_x, G_y, W"
         local = PETSc.Mat.InfoType.LOCAL
         mat_bytes = sum(A.getInfo(local)["memory"] for A in mats)
         nz = sum(A.getInfo(local)["nz_allocated"] for A in mats)
@@ -177,13 +182,19 @@ def main():
             Hv = pb.p.global_vector(st.H)
             res["div_wall"] = timed(lambda: pb.flux.apply(st, Hv, out))
             res["div_in_matmults"] = res["div_wall"] / res["matmult_wall"]
+            comm.Barrier()
+            t0 = time.perf_counter()
+            pb.discharge(st)  # one output's q (eq. 60)
+            comm.Barrier()
+            res["discharge_wall"] = time.perf_counter() - t0
             mark("steps")
         elif args.kind == "newton":
             sim = ImplicitSolver(pb, dt0=1e-3, dt_max=1e-3, rtol=0.0)
             sim.grow = 1.0
             mark("solver")
             # the implicit solver's own Mats: J and (isotropic) the constant W_H of the residual
-            own = [sim.J] + ([pb.ops._WH] if getattr(pb.ops, "_WH", None) is not None else [])
+            own = [sim.J] + ([pb.ops._WH] if getattr(pb.ops, "_WH", None) is not None
+                             and not streamed else [])
             res["bytes"]["solver_mats"] = comm.allreduce(
                 float(sum(A.getInfo(local)["nz_allocated"] for A in own) * 12.0), op=MPI.MAX)
             PETSc.Log.begin()
@@ -202,6 +213,13 @@ def main():
                 W.mult(h, y)
             comm.Barrier()
             res["matmult_wall"] = (time.perf_counter() - t0) / 20
+            # one output's discharge q (eq. 60): MatMults of G, or the streamed pair pass
+            st = pb.state(sim.h_final)
+            comm.Barrier()
+            t0 = time.perf_counter()
+            pb.discharge(st)
+            comm.Barrier()
+            res["discharge_wall"] = time.perf_counter() - t0
             ev = {}
             for name in ("implicit_residual", "implicit_jacobian", "PCSetUp", "KSPSolve",
                          "SNESSolve", "MatMult"):

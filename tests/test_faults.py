@@ -81,14 +81,16 @@ def test_partition_without_something_finishes_and_equals_one_rank(tmp_path, name
 @pytest.mark.parametrize("options", [
     "-seepage_scheme consistent", "-seepage_scheme conservative",
     "-seepage_scheme espanol-revenga", "-seepage_averaging harmonic",
-    "-seepage_surface_weights scheme"])
+    "-seepage_surface_weights scheme", "-seepage_gradient_storage stream"])
 def test_empty_rank_with_every_scheme(tmp_path, options):
     """Measured before the fix: consistent and conservative hung on 3 ranks with an empty
-    rank (a correction Vec created only where rows had one; a reshape of zero rows)."""
+    rank (a correction Vec created only where rows had one; a reshape of zero rows). The
+    streamed gradient's pair loop is local: an empty rank must still take its halo exchange."""
     one = _partition_run(tmp_path, "two_particles", "explicit", 1, options)
     r = _partition_run(tmp_path, "two_particles", "explicit", 3, options)
     assert 0 in r["per_rank"]
     np.testing.assert_allclose(r["h"], one["h"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(r["q"], one["q"], rtol=0, atol=1e-12)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -380,3 +380,63 @@ def test_steady_options_that_contradict_are_refused():
     assert isinstance(sim, ImplicitSolver) and sim.steady and sim.theta == 1.0
     with pytest.raises(InputError, match="no t_end"):
         sim.run(None, t_end=1.0)
+
+
+def _with_options(given: dict, fn):
+    opts = PETSc.Options()
+    for k, v in given.items():
+        opts[k] = v
+    try:
+        return fn()
+    finally:
+        for k in given:
+            opts.delValue(k)
+
+
+def test_streamed_gradient_equals_the_gradient_mats():
+    """-seepage_gradient_storage stream frees G after building W_H (G scaled in place) and
+    recomputes eq. (36) from the particles: on the Muskat dam (free surface, seepage face,
+    correction terms) the gradients, W_H, the discharge and a Newton run equal the kept-Mat
+    path to round-off."""
+    from sphpetsc.problem import SeepageProblem
+
+    M, sc = _muskat(t_end=0.05, out_every=0.05)
+    kept = SeepageProblem(sc)
+    streamed = _with_options({"seepage_gradient_storage": "stream"}, lambda: SeepageProblem(sc))
+    assert kept.ops.gradients_held and not streamed.ops.gradients_held
+    assert streamed.option_values()["gradient_storage"] == "stream"
+    rng = np.random.default_rng(3)
+    fields = [rng.standard_normal(kept.p.n_local), kept.p.x[:, 0] ** 2 - kept.p.x[:, 1]]
+    for a, b in zip(kept.ops.gradients(fields), streamed.ops.gradients(fields)):
+        assert np.abs(a).max() > 0.1
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-12 * np.abs(a).max())
+    corr = kept.correct.getArray(readonly=True)
+    WH_k = kept.ops.laplacian_head_operator(corr)
+    WH_s = streamed.ops.laplacian_head_operator(corr)
+    D = WH_k.copy()
+    D.axpy(-1.0, WH_s)
+    assert D.norm(PETSc.NormType.INFINITY) <= 1e-13 * WH_k.norm(PETSc.NormType.INFINITY)
+    h = kept.initial_head() - 0.3 * kept.p.x[:, 0]
+    qk, qs = kept.discharge(kept.state(h)), streamed.discharge(streamed.state(h))
+    np.testing.assert_allclose(qs, qk, rtol=0, atol=1e-12 * np.abs(qk).max())
+    runs = {}
+    for mode in ("mats", "stream"):
+        def run():
+            sim = ImplicitSolver(sc, method="newton", dt0=0.01, dt_max=0.05)
+            return sim, sim.run(None)
+        runs[mode] = _with_options({"seepage_gradient_storage": mode}, run)
+    (a, sa), (b, sb) = runs["mats"], runs["stream"]
+    assert sa["nonlinear_iterations"] == sb["nonlinear_iterations"]
+    np.testing.assert_allclose(b.h_final, a.h_final, rtol=0, atol=1e-11)
+
+
+def test_streamed_gradient_is_refused_where_the_fluxes_need_G():
+    """Where every flux evaluation uses G (the conservative scheme's per-component Mats, the
+    harmonic mean's kept geometry), streaming it is refused, not silently ignored."""
+    from sphpetsc.problem import SeepageProblem
+
+    sc = example1_column(q=0.1, dx=0.1, t_end=0.1, n_out=1)
+    for given in ({"seepage_scheme": "conservative"}, {"seepage_averaging": "harmonic"}):
+        with pytest.raises(InputError, match="gradient_storage stream needs an isotropic"):
+            _with_options({"seepage_gradient_storage": "stream", **given},
+                          lambda: SeepageProblem(sc))

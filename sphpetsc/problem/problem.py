@@ -41,6 +41,15 @@ options.register("surface_weights", str, "plain", "", "weights on pairs touching
 options.register("surface_threshold", float, 0.95, "1", "free-surface particle: D_surf below "
                  "this (eq. 68)", valid="0 < value <= 1", check=lambda v: 0 < v <= 1)
 
+options.register("gradient_storage", str, "auto", "", "the gradient of eq. (36) (discharge q "
+                 "of an output; the correction terms): mats = assembled Mats (2D: about 500 "
+                 "B/particle), stream = recomputed from the particles at each output "
+                 "(isotropic scenes), auto = stream from 500,000 particles",
+                 choices=("auto", "mats", "stream"))
+
+#: ``-seepage_gradient_storage auto`` streams the gradient from this many particles (global)
+STREAM_GRADIENTS_FROM = 500_000
+
 
 class SeepageProblem(ImageBoundaries):
     """The scene on distributed particles: operators, terms, boundary data (collective).
@@ -181,6 +190,22 @@ class SeepageProblem(ImageBoundaries):
         self._check_boundaries()
         self.discretisation = self._check_discretisation()
         self.discretisation["anisotropic_consistency"] = self._check_anisotropic_operator()
+        self._choose_gradient_storage()
+
+    def _choose_gradient_storage(self) -> None:
+        """Keep or free the gradient Mats (``-seepage_gradient_storage``; collective: the
+        choice depends on global facts only)."""
+        self.gradient_storage = options.get("gradient_storage")
+        can = self.ops._can_stream
+        if self.gradient_storage == "stream" and not can:
+            raise InputError(
+                "-seepage_gradient_storage stream needs an isotropic scene with arithmetic "
+                "averaging (its fluxes use the gradient Mats at every evaluation); use mats")
+        stream = self.gradient_storage == "stream" or (
+            self.gradient_storage == "auto" and can
+            and self.p.n_global >= STREAM_GRADIENTS_FROM)
+        if stream:
+            self.ops.release_gradients(self.correct.getArray(readonly=True))
 
     def _check_boundaries(self) -> None:
         """Collective checks of the boundaries on the distributed particles: each selects
@@ -357,6 +382,7 @@ class SeepageProblem(ImageBoundaries):
     def option_values(self) -> dict:
         """Current values of the problem's options (name without prefix -> value)."""
         return {"scheme": self.scheme, "kernel": self.kernel, "averaging": self.averaging,
+                "gradient_storage": self.gradient_storage,
                 "interface_mean": self.interface_mean,
                 "surface_weights": self.surface_weights,
                 "surface_threshold": self.surface_threshold}
@@ -625,6 +651,10 @@ class SeepageProblem(ImageBoundaries):
         """
         p = self.p
         d = p.dim
+        if self.ops.laplacian_only:  # isotropic: k I, one k for every component
+            kc = st.kr * self.ksat[:, 0, 0]
+            gH, gkH, gk = self.ops.gradients([st.H, kc * st.H, kc])
+            return -0.5 * (kc[:, None] * gH + gkH - st.H[:, None] * gk)
         H = p.global_vector(st.H)
         q = np.zeros((p.n_local, d))
         for m in range(d):

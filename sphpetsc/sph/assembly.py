@@ -45,6 +45,7 @@ _EV_PAIRS = PETSc.Log.Event("sph_neighbour_search")
 _EV_WEIGHTS = PETSc.Log.Event("sph_weights")
 _EV_ASSEMBLY = PETSc.Log.Event("sph_mat_assembly")
 _EV_DIVKGRAD = PETSc.Log.Event("sph_div_k_grad")
+_EV_STREAM = PETSc.Log.Event("sph_streamed_gradient")
 
 
 def csr_to_petsc(comm, csr, col_global: np.ndarray, n_local: int, n_global: int) -> PETSc.Mat:
@@ -435,6 +436,75 @@ class SPHOperators:
         self._b = [particles.global_vector() for _ in range(d)]
         self._dense = None  # see _fused
         self.n_pairs = self.comm.allreduce(n_pairs)
+        # what a streamed gradient (release_gradients) recomputes the pairs from
+        self._cut, self._block_rows = cut, rows_per_block
+        self._can_stream = self.laplacian_only and not whole
+
+    @property
+    def gradients_held(self) -> bool:
+        """Whether the gradient Mats ``G`` of eq. (36) are assembled (see :meth:`release_gradients`)."""
+        return self.G is not None
+
+    def release_gradients(self, correct: np.ndarray) -> None:
+        r"""Build :meth:`laplacian_head_operator` and free the gradient Mats (collective).
+
+        An isotropic scene's fluxes need ``G`` only inside the constant :math:`W_H`; after it
+        is built, G serves the discharge of an output alone, which :meth:`gradients` then
+        recomputes from the particles block by block. This frees d of the d + 1 operator Mats
+        (2D: 504 of 756 bytes per particle at 21 nonzeros per row), at the price of a pair
+        search and the eq. (36) normalisation per output. G is scaled in place into
+        :math:`W_H` as it goes (no work Mat at this peak).
+        """
+        if not self._can_stream:
+            raise InputError("release_gradients needs an isotropic scene built block by block "
+                             "(laplacian_only=True, no kept geometry)")
+        if self.G is None:
+            return
+        self.laplacian_head_operator(correct, consume_gradients=True)
+        for A in self.G:
+            A.destroy()
+        self.G = None
+        release_freed_memory()
+
+    def gradients(self, fields: list) -> list:
+        r"""The normalised gradients eq. (36) :math:`\tilde\nabla f` of several owned-particle
+        arrays, each (n_local, d) (collective).
+
+        With ``G`` held, d MatMults per field; after :meth:`release_gradients`, one pass over
+        the pairs recomputed block by block (the pair search and eq. 36 weights of the
+        set-up, so the same pairs and weights), :math:`(\tilde\nabla f)_i = \sum_j
+        w^m_{ij}(f_j - f_i)`, equal to G's rows to round-off.
+        """
+        p, d = self.p, self.p.dim
+        n = p.n_local
+        out = [np.zeros((n, d)) for _ in fields]
+        if self.G is not None:
+            fv, gv = p.global_vector(), self._work[0]
+            for k, f in enumerate(fields):
+                fv.getArray()[:] = f
+                for m, Gm in enumerate(self.G):
+                    Gm.mult(fv, gv)
+                    out[k][:, m] = gv.getArray(readonly=True)
+            fv.destroy()
+            return out
+        f_all = [np.concatenate([np.asarray(f, float), p.ghost_values(np.asarray(f, float))])
+                 for f in fields]  # collective, before the local loop
+        rep = ops.NormalisationReport()
+        with _EV_STREAM:
+            for s, g in ops.iter_pair_blocks(p.x_all, p.volume_all, p.h_all, n,
+                                             support=self.kernel.support, order=p.gid_all,
+                                             block=self._block_rows):
+                if self._cut is not None:
+                    g = _remove_pairs(g, self._cut(_Absolute(g, s), p.x_all))
+                L, gw = ops.normalisation_matrices(g, self.kernel, rep)
+                gws = ops.gradient_weights(g, L, gw)
+                e = s + g.n_rows
+                for k, fa in enumerate(f_all):
+                    df = fa[g.col] - fa[s + g.row]
+                    for m in range(d):
+                        out[k][s:e, m] = g.rowsum(gws[m].w * df)
+                del L, gw, gws, g
+        return out
 
     # ---------------------------------------------------------------------------------------
     def new_vector(self) -> PETSc.Vec:
@@ -456,7 +526,10 @@ class SPHOperators:
         return out
 
     def gradient(self, f: PETSc.Vec, m: int, out: PETSc.Vec) -> PETSc.Vec:
-        """Component ``m`` of the normalised gradient, eq. (36)."""
+        """Component ``m`` of the normalised gradient, eq. (36) (collective)."""
+        if self.G is None:
+            out.getArray()[:] = self.gradients([f.getArray(readonly=True)])[0][:, m]
+            return out
         self.G[m].mult(f, out)
         return out
 
@@ -485,7 +558,8 @@ class SPHOperators:
             self._dense = (X, cols(xa), Y, ycols)
         return self._dense
 
-    def laplacian_head_operator(self, correct: np.ndarray) -> PETSc.Mat:
+    def laplacian_head_operator(self, correct: np.ndarray, *,
+                                consume_gradients: bool = False) -> PETSc.Mat:
         r"""The constant Mat :math:`W_H = \tfrac12 W - \tfrac12\mathrm{diag}(W\mathbf 1)
         - \sum_{m'} \mathrm{diag}(\chi\,c^{m'}) G^{m'}` of an isotropic scene (collective;
         built once and kept).
@@ -497,7 +571,8 @@ class SPHOperators:
         :math:`\nabla\cdot(k\nabla H) = k\circ(W_H H) + \tfrac12 W(kH) - \tfrac12 H\circ(Wk)`.
         One MatMult of :math:`W_H` and one MatMatMult of W with [kH, k] replace a MatMatMult
         with three columns and d gradient MatMults; W's stored (zero) diagonal takes the
-        :math:`-\tfrac12 W\mathbf 1` shift without a new nonzero.
+        :math:`-\tfrac12 W\mathbf 1` shift without a new nonzero. ``consume_gradients``:
+        scale the G in place instead of copies (they are freed next: :meth:`release_gradients`).
         """
         if not self.laplacian_only:
             raise InputError("laplacian_head_operator needs laplacian_only=True")
@@ -507,14 +582,18 @@ class SPHOperators:
             WH.scale(0.5)
             s = self.p.global_vector()
             if self.corr[c] is not None:
-                T = self.G[0].duplicate(copy=False)
+                T = None if consume_gradients else self.G[0].duplicate(copy=False)
                 for m, Gm in enumerate(self.G):
-                    Gm.copy(T, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+                    if consume_gradients:
+                        T = Gm
+                    else:
+                        Gm.copy(T, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
                     s.getArray()[:] = np.asarray(correct, float) * self.corr[c][m].getArray(
                         readonly=True)
                     T.diagonalScale(s, None)
                     WH.axpy(-1.0, T, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
-                T.destroy()
+                if not consume_gradients:
+                    T.destroy()
             s.getArray()[:] = -0.5 * self.rowsum[c].getArray(readonly=True)
             WH.setDiagonal(s, addv=PETSc.InsertMode.ADD_VALUES)
             WH.assemble()
@@ -644,7 +723,7 @@ class SPHOperators:
         return out
 
     def destroy(self):
-        for A in self.G + list(self.W.values()):
+        for A in (self.G or []) + list(self.W.values()):
             A.destroy()
         if getattr(self, "_WH", None) is not None:
             self._WH.destroy()

@@ -212,7 +212,8 @@ class ImplicitSolver:
 
     def _setup_snes(self):
         pb, p = self.pb, self.p
-        self.J = pb.ops.G[0].duplicate(copy=False)  # pattern: all pairs + diagonal
+        # the shared pattern (all pairs + diagonal): W stores its zero diagonal
+        self.J = next(iter(pb.ops.W.values())).duplicate(copy=False)
         self.J.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
         self.J.setOption(PETSc.Mat.Option.KEEP_NONZERO_PATTERN, True)  # zeroRows keeps it
         if pb.ops.laplacian_only:
@@ -402,7 +403,7 @@ class ImplicitSolver:
     def _scratch_mat(self) -> PETSc.Mat:
         """The work Mat of a Jacobian assembly (pattern of J; made on first use, collective)."""
         if self._scratch is None:
-            self._scratch = self.pb.ops.G[0].duplicate(copy=False)
+            self._scratch = next(iter(self.pb.ops.W.values())).duplicate(copy=False)
         return self._scratch
 
     def _finish_jacobian(self, J, P) -> bool:

@@ -119,12 +119,13 @@ def main(name, integrator, out, outdir=None):
     p = sim.p
     gid = np.concatenate(comm.allgather(p.gid))
     h = np.concatenate(comm.allgather(sim.h_final))
+    q = np.concatenate(comm.allgather(sim.pb.discharge(sim.pb.state(sim.h_final))))
     from sphpetsc.io import nearest_values
     probes = nearest_values(comm, p.x, sim.h_final, np.array(list(sc.probes.values())),
                             gid=p.gid)
     if comm.rank == 0:
         order = np.argsort(gid)
-        json.dump({"h": h[order].tolist(), "probes": probes.tolist(),
+        json.dump({"h": h[order].tolist(), "q": q[order].tolist(), "probes": probes.tolist(),
                    "balance": s["water_balance"][-1], "steps": s["steps"],
                    "per_rank": s["partition"]["per_rank"]}, open(out, "w"))
 
