@@ -45,7 +45,8 @@ from sphpetsc.scene.examples import example1_column  # noqa: E402
 from sphpetsc.time import ImplicitSolver  # noqa: E402
 
 DOC = ROOT / "docs" / "time-accuracy.md"
-TOLS = {1.0: (0.0, 1e-2, 5e-3, 1e-3, 2e-4, 1e-4), 0.5: (0.0, 1e-2, 5e-3, 1e-3, 1e-4)}
+TOLS = {1.0: (0.0, 1e-2, 5e-3, 1e-3, 2e-4, 1e-4),
+        0.5: (0.0, 1.0, 0.3, 1e-1, 3e-2, 1e-2, 5e-3, 1e-3, 1e-4)}
 #: -seepage_accuracy requests (global time error, fraction of the head range)
 ACCURACIES = (4e-2, 2e-2, 1e-2, 5e-3, 2.5e-3)
 
@@ -85,9 +86,10 @@ def main() -> None:
            "|h − h_exact|; both as a fraction of the exact head range R. rtol 0: no error "
            "control (the iteration-count control alone). `-seepage_accuracy A` asks for a "
            "global time error A instead: it sets rtol = (A/c)² from the law e = c sqrt(rtol) "
-           "measured here (c = 0.6 backward Euler, 0.025 Crank–Nicolson, the largest "
+           "measured here (c = 0.6 backward Euler, 0.026 Crank–Nicolson, the largest "
            "measured, so problems with a smaller c get more accuracy than asked; rtol at most "
-           "1e-2).", ""]
+           "1e-2 for backward Euler, 1e-1 for Crank–Nicolson: above 1e-1 the Crank–Nicolson "
+           "error stops growing with rtol, the step growth limit then sets the steps).", ""]
     for name, make, exact in problems():
         ref, _, _ = run(make, 0.5, 0.0, dt_max=2.5e-4)
         ref2, _, _ = run(make, 0.5, 0.0, dt_max=5e-4)

@@ -158,3 +158,24 @@ def test_accuracy_and_rtol_together_are_refused():
     finally:
         opts.delValue("seepage_accuracy")
         opts.delValue("seepage_rtol")
+
+
+def test_crank_nicolson_accuracy_request_is_met_within_a_factor_two():
+    """-seepage_accuracy A with Crank-Nicolson on the Tracy (2006) box (dx 0.76 m, t = 0.5 day):
+    rtol = (A/0.026)^2, up to 1e-1 (measured in docs/time-accuracy.md: the law holds as a bound
+    to rtol 1e-1); the time error is between A/2 and A (measured 0.31 % at A = 0.5 %, 0.20 % at
+    0.25 %: before the cap was raised from 1e-2 the first request got 0.21 %, 0.04 of A)."""
+    sys.path[:0] = [str(ROOT / "cases"), str(ROOT / "bench")]
+    try:
+        import tracy_2d as T
+    finally:
+        del sys.path[:2]
+    make = lambda: T.scene(dx=0.76, t_end=0.5, n_out=1)  # noqa: E731
+    ref, _ = _run(make, 0.0, theta=0.5, dt_max=1e-3)
+    soil = ~ref.pb.mirror & ~ref.pb.fixed
+    span = -T.H_R
+    for acc in (5e-3, 2.5e-3):
+        sim, s = _run_accuracy(make, acc, theta=0.5)
+        e = np.abs(sim.h_final[soil] - ref.h_final[soil]).max() / span
+        assert s["time_error"]["rtol"] == pytest.approx((acc / 0.026) ** 2)
+        assert acc / 2 <= e <= acc, (acc, e)

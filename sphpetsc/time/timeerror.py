@@ -62,21 +62,25 @@ __all__ = ["TimeErrorControl", "accuracy_rtol", "accuracy_tolerances"]
 F_MAX, F_MIN, SAFETY = 5.0, 0.2, 0.9
 
 #: measured global time error e (fraction of the head range) of error-per-step control at
-#: tolerance r, as e <= c sqrt(r) (docs/time-accuracy.md, rtol 1e-4 ... 1e-2): backward Euler
-#: c = 0.42-0.59 on Tracy's box and 0.11-0.15 on Example 1; Crank-Nicolson 0.020-0.025 and
-#: 0.011-0.021. The largest of each, rounded up, is the law -seepage_accuracy inverts.
-ACCURACY_LAW = {1: 0.6, 2: 0.025}
-#: the largest tolerance the law was measured at (and the default)
-ACCURACY_RTOL_MAX = 1e-2
+#: tolerance r, as e <= c sqrt(r) (docs/time-accuracy.md): backward Euler, rtol 1e-4 ... 1e-2,
+#: c = 0.42-0.59 on Tracy's box and 0.11-0.15 on Example 1; Crank-Nicolson, rtol 1e-4 ... 1e-1,
+#: 0.015-0.026 on Tracy's box and 0.002-0.021 on Example 1. The largest of each, rounded up,
+#: is the law -seepage_accuracy inverts.
+ACCURACY_LAW = {1: 0.6, 2: 0.026}
+#: the largest tolerance the law was measured at, per order. Crank-Nicolson above 1e-1: the
+#: error stops growing with r (0.47-0.62 % of the range on Tracy's box at r = 0.1 ... 1): the
+#: step growth limit F_MAX, not the error, then sets the steps, and a looser request is met
+#: with a smaller error than asked
+ACCURACY_RTOL_MAX = {1: 1e-2, 2: 1e-1}
 
 
 def accuracy_rtol(accuracy: float, order: int) -> float:
     """The ``-seepage_rtol`` that ``-seepage_accuracy`` ``accuracy`` asks for: the global
     time error (fraction of the head range) that the measured law e = c sqrt(rtol) of the
-    integrator's ``order`` bounds, :math:`r = (A/c)^2`, at most ``ACCURACY_RTOL_MAX``.
+    integrator's ``order`` bounds, :math:`r = (A/c)^2`, at most ``ACCURACY_RTOL_MAX[order]``.
     Where the law's constant is smaller (Example 1: 4 times) the run is more accurate than
     asked."""
-    return min(ACCURACY_RTOL_MAX, (accuracy / ACCURACY_LAW[order]) ** 2)
+    return min(ACCURACY_RTOL_MAX[order], (accuracy / ACCURACY_LAW[order]) ** 2)
 
 
 def accuracy_tolerances(accuracy: float, order: int, steady: bool) -> tuple[float, float]:
