@@ -85,9 +85,12 @@ examples:
 3d:
 	$(PY) bench/three_d.py
 
-# issue 10 (about an hour on 2 cores, up to 4e6 particles and ~14 GB): docs/scaling.md
+# issue 10 (about 1.5 hours on 2 cores, up to 4e6 particles and ~14 GB): docs/scaling.md,
+# docs/memory.md (the gradient Mats held against streamed)
 bench-large:
 	$(PY) bench/large_scale.py
+	$(PY) bench/gradient_storage.py --sizes 1e6,4e6 --ranks 2
+	$(PY) bench/gradient_storage.py --sizes 2e6 --ranks 1,2 --kinds explicit
 
 lint:
 	$(PY) -m ruff check sphpetsc tests cases bench || true

@@ -328,3 +328,32 @@ def test_ponding_switch_in_3d_matches_1d():
     assert abs(r3 - r1) < 0.02 * r1, (r1, r3)
     assert np.abs(h3 - h1).max() < 5e-3
     assert e3 < 1e-9
+
+
+def test_streamed_gradient_in_3d_equals_the_gradient_mats():
+    """-seepage_gradient_storage stream in 3D (three G Mats of four operator Mats freed): on a
+    free 8^3 box the streamed eq. (36) gradients, W_H (G consumed in place) and q equal the
+    kept-Mat path to round-off."""
+    from petsc4py import PETSc
+
+    kept = free_box_problem(8)
+    opts = PETSc.Options()
+    opts["seepage_gradient_storage"] = "stream"
+    try:
+        streamed = free_box_problem(8)
+    finally:
+        opts.delValue("seepage_gradient_storage")
+    assert kept.ops.gradients_held and not streamed.ops.gradients_held
+    x = kept.p.x
+    f = [x[:, 0] * x[:, 1] + x[:, 2] ** 2, np.sin(3 * x[:, 0]) * x[:, 2]]
+    for a, b in zip(kept.ops.gradients(f), streamed.ops.gradients(f)):
+        assert a.shape == (kept.p.n_local, 3) and np.abs(a).max() > 0.5
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-12 * np.abs(a).max())
+    corr = kept.correct.getArray(readonly=True)
+    D = kept.ops.laplacian_head_operator(corr).copy()
+    D.axpy(-1.0, streamed.ops.laplacian_head_operator(corr))
+    assert D.norm(PETSc.NormType.INFINITY) < 1e-12 * kept.ops.laplacian_head_operator(
+        corr).norm(PETSc.NormType.INFINITY)
+    h = -x[:, 2] + 0.2 * x[:, 0] * x[:, 1]
+    qk, qs = kept.discharge(kept.state(h)), streamed.discharge(streamed.state(h))
+    np.testing.assert_allclose(qs, qk, rtol=0, atol=1e-12 * np.abs(qk).max())
