@@ -50,14 +50,20 @@ def tracy(dxs, t_end=0.5):
         ex = X.head3d(x[:, 0], x[:, 1], x[:, 2], t_end, b=T.SIDE)
         e = np.abs(sim.h_final[soil] - ex)
         far = x[:, 2] < T.SIDE - 2.0  # 2 m or more below the top face (its corner layer)
+        # 1 m or more from every face and 2 m below the top: outside the logarithmic layers
+        # of h = ln(u)/alpha at the dry walls (u_r = e^(alpha h_r) = 0.0067: h falls from
+        # -12 m at 0.1 m to h_r at the wall, 2 m below the top)
+        inner = far & np.all((x > 1.0) & (x < T.SIDE - 1.0), axis=1)
         # reductions over ranks (the bench may run under mpiexec: --tracy-add)
         emax = comm.allreduce(float(e.max(initial=0.0)), op=MPI.MAX)
         efar = comm.allreduce(float(e[far].max(initial=0.0)), op=MPI.MAX)
+        einner = comm.allreduce(float(e[inner].max(initial=0.0)), op=MPI.MAX)
         sq = comm.allreduce(float((e ** 2).sum()))
         cnt = comm.allreduce(int(e.size))
         rows.append(dict(dx=dx, n=sim.p.n_global, steps=s["steps"], wall=wall,
                          ranks=comm.size, max=emax / -T.H_R,
                          rms=float(np.sqrt(sq / cnt)) / -T.H_R, far=efar / -T.H_R,
+                         inner=einner / -T.H_R,
                          balance=s["water_balance_error"]))
         if comm.rank == 0:
             print("tracy", rows[-1], flush=True)
@@ -164,28 +170,36 @@ def write(doc, tr, col, mus, rot, surf):
          "Errors as fractions of the head range |h_r| (the range of h over the box at t > 0); "
          "*far from the top*: the particles 2 m or more below the top face, away from the "
          "logarithmic corner layer of the top head (3 cm wide, see bench/tracy2006.py).", "",
-         "| dx [m] | particles (with images) | steps | max error | RMS error | max error, far from the top | balance | wall [s] | ranks |",
-         "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+         "| dx [m] | particles (with images) | steps | max error | RMS error | max error, far from the top | max error, 1 m from every wall | balance | wall [s] | ranks |",
+         "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in tr:
+        inner = f"{100 * r['inner']:.2f} %" if "inner" in r else "–"
         L.append(f"| {r['dx']:g} | {r['n']:,} | {r['steps']} | {100 * r['max']:.2f} % | "
-                 f"{100 * r['rms']:.2f} % | {100 * r['far']:.2f} % | {r['balance']:.1e} | "
-                 f"{r['wall']:.1f} | {r.get('ranks', 1)} |")
+                 f"{100 * r['rms']:.2f} % | {100 * r['far']:.2f} % | {inner} | "
+                 f"{r['balance']:.1e} | {r['wall']:.1f} | {r.get('ranks', 1)} |")
     dxs = [r["dx"] for r in tr]
     L += ["", "Observed orders: max " + ", ".join(f"{o:.2f}" for o in orders(dxs, [r["max"] for r in tr]))
           + "; RMS " + ", ".join(f"{o:.2f}" for o in orders(dxs, [r["rms"] for r in tr]))
           + "; far from the top " + ", ".join(f"{o:.2f}" for o in orders(dxs, [r["far"] for r in tr]))
+          + ("; 1 m from every wall " + ", ".join(f"{o:.2f}" for o in orders(
+              dxs, [r["inner"] for r in tr])) if all("inner" in r for r in tr) else "")
           + ". The 2D box of docs/time-accuracy.md has 4.31 % (dx 0.76) and 1.89 % (0.38) in "
           "the same measure." + (" In every run the largest error lies 2 m or more below the "
                                  "top face, not in its corner layer." if all(
                                      r["far"] == r["max"] for r in tr) else ""), ""]
     if any(r.get("ranks", 1) > 1 for r in tr):
-        L += ["What limits the maximum error at the finest spacing is not known yet. The RMS "
-              "error keeps its order (1.39 from 0.508 to 0.3048 m), the maximum does not (0.33). "
-              "It is not the time error: measured by hand (one rank), -seepage_rtol 1e-3 instead "
-              "of 1e-2 changes the maximum from 3.69 to 3.75 % at dx 0.762 and from 2.03 to "
-              "2.07 % at 0.508, and a first step of 1e-5 day (-seepage_dt0) from 3.69 to 3.68 % "
-              "at 0.762. The largest error sits near the box's vertical axis at mid-depth "
-              "(x ≈ y ≈ 7.6 m, z ≈ 6.4 m at 0.762 and 0.508), not at a face. "
+        L += ["What limits the maximum error at the finest spacings: the exact solution's "
+              "layers at the dry walls. With u = e^(αh) smooth, h = ln(u)/α falls steeply to "
+              "h_r where u nears u_r = e^(α h_r) = 0.0067: at z = 13.2 m in the 2D box, h is "
+              "−12.05 m at 0.1 m from the side wall, −13.90 at 0.03 m and −15.24 at the wall. "
+              "Measured by hand on the 2D box (Crank–Nicolson, rtol 1e-3; the same measure as "
+              "the table): the maximum 2 m or more below the top is 4.23, 1.88, 1.67, 1.60 % at "
+              "dx 0.762, 0.381, 0.1905, 0.095 m, always on the first particle row of a side wall "
+              "from 0.381 m on; 1 m from every wall it is 4.23, 1.49, 0.49, 0.19 % (orders 1.50, "
+              "1.61, 1.36). The last column above is that measure in 3D. Not the time error: "
+              "-seepage_rtol 1e-3 instead of 1e-2 changes the 3D maximum from 3.69 to 3.75 % at "
+              "dx 0.762 and from 2.03 to 2.07 % at 0.508, a first step of 1e-5 day "
+              "(-seepage_dt0) from 3.69 to 3.68 % at 0.762. "
               "dx 0.254 m (287,496 particles) was started on 2 ranks and stopped after 20 "
               "minutes inside its first step: at 0.3048 m the first step already took 9 Newton "
               "iterations and 1,888 GMRES/BoomerAMG iterations (2 min 12 s of a 5 min 17 s run); "
@@ -243,8 +257,11 @@ def write(doc, tr, col, mus, rot, surf):
           "- flux and seepage conditions on images cannot be extruded (their face source needs "
           "each image's depth to its own face);",
           "- no 3D dam of 10⁶ particles yet;",
-          "- the 1 % Tracy target: the finest run has "
-          f"{100 * min(r['max'] for r in tr):.2f} % (its cause above).", ""]
+          "- the 1 % Tracy target over the whole box: the finest run has "
+          f"{100 * min(r['max'] for r in tr):.2f} %, on the dry walls' layers (above); 1 m from "
+          "every wall it has "
+          f"{100 * min(r.get('inner', 1.0) for r in tr):.2f} %. Images that reflect the "
+          "Kirchhoff variable u instead of H might remove the layer error; not tried.", ""]
     Path(doc).write_text("\n".join(L))
 
 
