@@ -289,6 +289,36 @@ def free_box_problem(n):
     return SeepageProblem(sc)
 
 
+def jittered_box_problem(n, jitter, seed=0):
+    """The free n^3 box of :func:`free_box_problem` with every coordinate jittered by up to
+    ``jitter`` dx (volumes dx^3 kept), and each particle's cell centre (row order of the
+    problem): the disordered eq. (68) measurements here and in bench/three_d.py."""
+    from sphpetsc.problem import SeepageProblem
+
+    x, v, h = lattice3(n, jitter=jitter, seed=seed)
+    x0, _, _ = lattice3(n)
+    sc = Scene(points=x, volumes=v, h=h, boundaries={"bottom": x0[:, 2] < 1.0 / n},
+               initial=lambda p: -p[:, 2], output_times=[0.01], name="jittered_box")
+    sc.set_material(0, Material(soil=None, k_sat=1.0, porosity=0.3, storage=1e-2, dim=3))
+    sc.add_condition("bottom", PrescribedHead(H=0.0))
+    pb = SeepageProblem(sc)
+    return pb, x0[pb.p.gid]  # a Scene's global id is the particle's index in its arrays
+
+
+def test_free_surface_on_a_jittered_3d_box():
+    """Eq. (68) with the support-offset rule on a free 10^3 box jittered by +-0.2 dx: the
+    outer layer is flagged but for at most 1 % (measured: 487 of 488) and no deeper particle
+    is, although D_surf alone falls to 0.86 inside (docs/3d.md)."""
+    n = 10
+    pb, cell = jittered_box_problem(n, 0.2)
+    idx = np.round(cell * n - 0.5).astype(int)
+    outer = (np.minimum(idx, n - 1 - idx) == 0).any(1)
+    fs = np.asarray(pb.free_surface, bool)
+    assert fs[outer].sum() >= 0.99 * outer.sum()
+    assert not fs[~outer].any()
+    assert pb.ops.dsurf[~outer].min() < 0.95  # the threshold alone would not do
+
+
 def test_free_surface_of_eq68_in_3d_is_the_outer_layer():
     """Eq. (68) D_surf on a free 3D lattice (h = 1.3 dx, cubic kernel): measured 0.768 on the
     first row of a face, 0.589 on an edge, 0.451 at a corner, 0.990 on the second row (0.976 where that
