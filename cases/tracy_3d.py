@@ -25,6 +25,7 @@ from sphpetsc.scene import PrescribedHead
 from sphpetsc.scene.box import box
 from sphpetsc.scene.materials import Material
 from sphpetsc.scene.soils import from_name
+from sphpetsc.sph.generators import lloyd_box
 from sphpetsc.time import make_solver
 
 # ---- Parameters (Tracy 2006, as in bench/tracy2006.py) ---------------------------------------
@@ -44,14 +45,21 @@ def top_head(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.log(e_r + (1.0 - e_r) * np.maximum(s, 0.0)) / ALPHA
 
 
-def scene(*, dx: float = 0.762, t_end: float = 0.5, n_out: int = 1):
-    """The cube, lattice spacing ``dx``; ``n_out`` outputs to ``t_end``."""
-    # ---- Particles: a lattice cube, reflected images beyond every face (top first: the edge
-    # and corner images of the top hold its head, equal to h_r at its edges) ------------------
+def scene(*, dx: float = 0.762, t_end: float = 0.5, n_out: int = 1, particles: str = "lattice",
+          seed: int = 0):
+    """The cube, spacing ``dx``; ``n_out`` outputs to ``t_end``; ``particles`` "lattice" or
+    "lloyd" (as many centroidal Voronoi particles as the lattice has, 15 Lloyd iterations)."""
+    # ---- Particles: a lattice (or Lloyd) cube, reflected images beyond every face (top first:
+    # the edge and corner images of the top hold its head, equal to h_r at its edges) ---------
     faces = {f: "reflected" for f in ("top", "left", "right", "front", "back", "bottom")}
+    kw = {}
+    if particles == "lloyd":
+        n = int(round(SIDE / dx)) ** 3
+        x, v, _ = lloyd_box(n, (SIDE, SIDE, SIDE), iterations=15, seed=seed)
+        kw = {"points": x, "volumes": v}
     sc = box((SIDE, SIDE, SIDE), dx, faces=faces, name="tracy_3d",
              initial=lambda x: np.full(len(x), H_R),
-             output_times=np.linspace(0.0, t_end, n_out + 1)[1:])
+             output_times=np.linspace(0.0, t_end, n_out + 1)[1:], **kw)
     # ---- Soil -------------------------------------------------------------------------------------
     soil = from_name("gardner", S_sat=1.0, S_res=THETA_R / THETA_S, alpha=ALPHA)
     sc.set_material(0, Material(soil=soil, k_sat=K_SAT, porosity=THETA_S, storage=0.0, dim=3,
@@ -68,9 +76,10 @@ def scene(*, dx: float = 0.762, t_end: float = 0.5, n_out: int = 1):
     dx=Param("m", "particle spacing", gt=0, le=3.0),
     t_end=Param("day", "simulated time", gt=0),
     n_out=Param("", "output times after t = 0", ge=1, integer=True),
+    particles=Param("", "particle set", choices=("lattice", "lloyd")),
 )
-def setup(dx: float = 0.762, t_end: float = 0.5, n_out: int = 1):
-    """Spacing ``dx`` (m), ``t_end`` (day), ``n_out`` outputs."""
+def setup(dx: float = 0.762, t_end: float = 0.5, n_out: int = 1, particles: str = "lattice"):
+    """Spacing ``dx`` (m), ``t_end`` (day), ``n_out`` outputs, ``particles``."""
     # ---- Solver: implicit Newton, Crank-Nicolson, error-controlled steps (command line wins) --
-    return make_solver(scene(dx=dx, t_end=t_end, n_out=n_out), integrator="implicit",
-                       method="newton", theta=0.5, rtol=1e-2)
+    return make_solver(scene(dx=dx, t_end=t_end, n_out=n_out, particles=particles),
+                       integrator="implicit", method="newton", theta=0.5, rtol=1e-2)

@@ -229,7 +229,6 @@ def test_box_images_reflect_through_faces_edges_and_corners():
     linear H on all six faces a linear head is steady (the odd images continue it exactly,
     corners included): measured drift 0 to round-off."""
     from sphpetsc.scene.box import box
-    from sphpetsc.time import ImplicitSolver
 
     faces = {f: "reflected" for f in ("top", "left", "right", "front", "back", "bottom")}
     H = lambda x: 1.0 + 0.5 * x[:, 0] - 0.3 * x[:, 1] + 0.2 * x[:, 2]  # noqa: E731
@@ -244,13 +243,91 @@ def test_box_images_reflect_through_faces_edges_and_corners():
               for a, L in enumerate((1.0, 0.8, 0.6))]
     for a in range(3):  # on the face of every axis it lies beyond, and inside along the others
         assert np.all(on[a] == beyond[a])
+    s, drift = linear_head_drift(sc, faces, H)
+    assert s["status"] == "completed" and drift < 1e-9, drift
+
+
+def linear_head_drift(sc, faces, H):
+    """Saturated soil, reflected heads of the linear H on ``faces``' layers, one implicit run
+    from H: the run's summary and the largest drift of H from the linear field."""
+    from sphpetsc.time import ImplicitSolver
+
     sc.set_material(0, Material(soil=None, k_sat=1.0, porosity=0.3, storage=1e-2, dim=3))
     for f in faces:
         sc.add_condition(f"{f}_layers", PrescribedHead(H=lambda t, x: H(x)))
     sim = ImplicitSolver(sc, method="newton")
     s = sim.run(None)
     soil = ~sim.pb.mirror
-    drift = np.abs(sim.h_final[soil] + sim.p.x[soil, 2] - H(sim.p.x[soil])).max()
+    return s, np.abs(sim.h_final[soil] + sim.p.x[soil, 2] - H(sim.p.x[soil])).max()
+
+
+def test_lloyd_box_cells_tile_the_box_and_relax():
+    """sph.generators.lloyd_box: the clipped 3D Voronoi cells tile the box (volumes sum to its
+    volume, every centroid inside its box), and Lloyd's iteration lowers the centroid offset
+    (measured on 400 points: 0.24 -> 0.03 of the spacing in 10 iterations)."""
+    from sphpetsc.sph.generators import box_cells, lloyd_box
+
+    L = (1.0, 0.8, 0.6)
+    x, v, hist = lloyd_box(400, L, iterations=10, seed=2)
+    assert abs(v.sum() - np.prod(L)) < 1e-12 * np.prod(L)
+    assert np.all(v > 0) and hist[-1] < 0.25 * hist[0], hist
+    vols, cents = box_cells(x, L)
+    np.testing.assert_allclose(vols, v, rtol=1e-12)
+    assert np.all((cents > 0) & (cents < np.array(L)))
+    with pytest.raises(InputError, match="inside the box"):
+        box_cells(x + 1.0, L)
+
+
+LLOYD_FACES = {f: "reflected" for f in ("top", "left", "right", "front", "back", "bottom")}
+
+
+def lloyd_box_scene(**scene_kw):
+    """A 1 x 0.8 x 0.6 box of 480 Lloyd particles with reflected images on every face, and the
+    particles and volumes it was built from."""
+    from sphpetsc.scene.box import box
+    from sphpetsc.sph.generators import lloyd_box
+
+    L = (1.0, 0.8, 0.6)
+    x, v, _ = lloyd_box(480, L, iterations=8, seed=1)
+    sp = float(np.prod(L) / len(x)) ** (1 / 3)
+    sc = box(L, sp, faces=LLOYD_FACES, points=x, volumes=v, name="lloyd_box",
+             output_times=[0.05], **scene_kw)
+    return sc, L, sp, x, v
+
+
+def test_box_of_lloyd_particles_images():
+    """box(points=...) of a Lloyd set: each image reflects a particle across the faces it lies
+    beyond (midpoints on them), with its volume, and belongs to one face's layers."""
+    from sphpetsc.scene.box import box
+
+    sc, L, sp, x, v = lloyd_box_scene(initial=lambda p: -p[:, 2])
+    img = np.flatnonzero(sc.mirror >= 0)
+    src = sc.mirror[img]
+    mid = 0.5 * (sc.points[img] + sc.points[src])
+    for a, La in enumerate(L):
+        beyond = (sc.points[img, a] < 0) | (sc.points[img, a] > La)
+        on = np.isclose(mid[:, a], 0.0) | np.isclose(mid[:, a], La)
+        assert np.all(on == beyond)
+    np.testing.assert_array_equal(sc.volumes[img], v[src])
+    assert sum(sc.boundaries[f"{f}_layers"].sum() for f in LLOYD_FACES) == len(img)
+    with pytest.raises(InputError, match="inside the box"):
+        box(L, sp, faces=LLOYD_FACES, points=x + 1.0, volumes=v, initial=lambda p: -p[:, 2],
+            output_times=[0.05])
+
+
+@pytest.mark.xfail(strict=True, reason="known defect: on the disordered set one outer image "
+                   "is kept as an eq. (72) free-surface particle (a soil neighbour's D_surf "
+                   "0.974 is below the 0.995 'truncated' test of SPHOperators, its offset "
+                   "0.026 is not one-sided); its plain-weight band breaks linear exactness: "
+                   "drift 1.0e-3 m. Requiring the offset there too fixes this box but changed "
+                   "7 other tests (flags and balances on lattice boxes and dams): "
+                   "not resolved yet")
+def test_box_of_lloyd_particles_keeps_a_linear_head():
+    """With reflected heads of a linear H on all six faces a linear head stays steady on a
+    Lloyd box (eq. 52 is exact for linear fields, the odd images continue them)."""
+    H = lambda p: 1.0 + 0.5 * p[:, 0] - 0.3 * p[:, 1] + 0.2 * p[:, 2]  # noqa: E731
+    sc, *_ = lloyd_box_scene(gravity=True, initial=lambda p: H(p) - p[:, 2])
+    s, drift = linear_head_drift(sc, LLOYD_FACES, H)
     assert s["status"] == "completed" and drift < 1e-9, drift
 
 

@@ -37,7 +37,7 @@ FACES = {2: (("left", "right"), ("bottom", "top")),
 
 
 def box(lengths, spacing: float, *, faces: dict | None = None, layers: int = 3,
-        origin=None, h_factor: float = 1.3, **scene_kw) -> Scene:
+        origin=None, h_factor: float = 1.3, points=None, volumes=None, **scene_kw) -> Scene:
     """A lattice box scene with reflected or mirror images across the chosen faces.
 
     Parameters
@@ -55,7 +55,14 @@ def box(lengths, spacing: float, *, faces: dict | None = None, layers: int = 3,
     origin
         The box's lower corner (zeros by default).
     h_factor
-        Smoothing length over the largest per-axis spacing.
+        Smoothing length over the largest per-axis spacing (with ``points``: over
+        ``spacing``).
+    points, volumes
+        Particles of the box's interior instead of the lattice (e.g.
+        :func:`~sphpetsc.sph.generators.voronoi3d.lloyd_box`, whose volumes tile the box):
+        every particle within ``layers`` x ``spacing`` of a listed face is reflected across it
+        (through an edge or corner: across each of its faces) with its volume; the boundary of
+        a face's name is the particles within 0.75 ``spacing`` of it.
     **scene_kw
         Passed to :class:`~sphpetsc.scene.scene.Scene` (``name``, ``initial``,
         ``output_times``, ``probes``, ``gravity``, ...).
@@ -76,6 +83,9 @@ def box(lengths, spacing: float, *, faces: dict | None = None, layers: int = 3,
         if role not in ("reflected", "mirror"):
             raise InputError(f"box: face {f!r} role {role!r}; valid: 'reflected', 'mirror'")
     o = np.zeros(d) if origin is None else np.asarray(origin, float)
+    if points is not None:
+        return _point_box(lengths, spacing, faces, layers, o, h_factor, points, volumes,
+                          scene_kw)
     n = np.maximum(np.round(lengths / spacing).astype(int), 1)
     if np.any(n < layers):
         raise InputError(f"box: {n.tolist()} cells per axis; every axis needs at least "
@@ -121,4 +131,67 @@ def box(lengths, spacing: float, *, faces: dict | None = None, layers: int = 3,
         taken |= mine
         boundaries[f"{face}_layers"] = mine
     return Scene(points=points, volumes=float(np.prod(dxs)), h=h_factor * float(dxs.max()),
+                 boundaries=boundaries, mirror=mirror, **scene_kw)
+
+
+def _point_box(lengths, spacing, faces, layers, o, h_factor, points, volumes, scene_kw):
+    """:func:`box` for given interior particles: images by reflecting those near each face."""
+    x = np.asarray(points, float)
+    d = len(lengths)
+    if x.ndim != 2 or x.shape[1] != d:
+        raise InputError(f"box: points must be (N, {d})")
+    if volumes is None:
+        raise InputError("box: points need their volumes")
+    v = np.broadcast_to(np.asarray(volumes, float), (len(x),)).copy()
+    hi = o + lengths
+    if np.any(x < o) or np.any(x > hi):
+        raise InputError("box: every particle must lie inside the box")
+    reach = layers * spacing
+    pts, vols, link = [x], [v], [np.full(len(x), -1, np.int64)]
+    role_of = []  # per image: the face whose layers it joins, or None (mirror)
+    order = list(faces)
+    for sig in itertools.product((-1, 0, 1), repeat=d):
+        if not any(sig):
+            continue
+        involved = []
+        for a, sg in enumerate(sig):
+            if sg:
+                face = FACES[d][a][0 if sg < 0 else 1]
+                if face not in faces:
+                    break
+                involved.append((a, sg, face))
+        else:
+            sel = np.ones(len(x), bool)
+            for a, sg, _ in involved:
+                sel &= (x[:, a] - o[a] < reach) if sg < 0 else (hi[a] - x[:, a] < reach)
+            idx = np.flatnonzero(sel)
+            if not idx.size:
+                continue
+            y = x[idx].copy()
+            for a, sg, _ in involved:
+                y[:, a] = 2.0 * (o[a] if sg < 0 else hi[a]) - y[:, a]
+            refl = [f for _, _, f in involved if faces[f] == "reflected"]
+            role = min(refl, key=order.index) if refl else None
+            pts.append(y)
+            vols.append(v[idx])
+            link.append(idx.astype(np.int64))
+            role_of += [role] * len(idx)
+    allx = np.concatenate(pts)
+    mirror = np.concatenate(link)
+    n_real = len(x)
+    boundaries = {}
+    for a in range(d):
+        for side, face in enumerate(FACES[d][a]):
+            dist = x[:, a] - o[a] if side == 0 else hi[a] - x[:, a]
+            mask = np.zeros(len(allx), bool)
+            mask[:n_real] = dist < 0.75 * spacing
+            boundaries[face] = mask
+    role_arr = np.array(role_of, dtype=object)
+    for face, role in faces.items():
+        if role != "reflected":
+            continue
+        mask = np.zeros(len(allx), bool)
+        mask[n_real:] = role_arr == face
+        boundaries[f"{face}_layers"] = mask
+    return Scene(points=allx, volumes=np.concatenate(vols), h=h_factor * float(spacing),
                  boundaries=boundaries, mirror=mirror, **scene_kw)

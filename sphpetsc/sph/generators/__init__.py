@@ -34,6 +34,7 @@ from .multires import multires
 from .particleset import GhostParticles, ParticleSet
 from .quality import ParticleQuality, quality, voronoi_neighbours
 from .voronoi import VoronoiCells, clipped_voronoi, lloyd, lloyd_error, random_points, voronoi
+from .voronoi3d import box_cells, lloyd_box
 
 __all__ = [
     "GENERATORS",
@@ -52,6 +53,8 @@ __all__ = [
     "clipped_voronoi",
     "lloyd",
     "lloyd_error",
+    "lloyd_box",
+    "box_cells",
     "smoothing_lengths",
     "add_boundary_layers",
     "quality",
