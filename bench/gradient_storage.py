@@ -30,7 +30,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from large_scale import ROOT, load, run  # noqa: E402
+from large_scale import ROOT, bytes_table, load, run  # noqa: E402
 
 DOC = ROOT / "docs" / "memory.md"
 JSON = ROOT / "out" / "bench_gradient_storage.json"
@@ -125,29 +125,12 @@ def write(data):
     newton = [r for r in rows if r["kind"] == "newton" and r["mode"] == "stream"]
     if newton:
         r = max(newton, key=lambda r: (r["particles"], r["ranks"]))
-        b, cur, ph = r["bytes"], r["held_mib"], r["rss_mib"]
-        per_rank = r["particles"] / r["ranks"]
-        mib = 2.0 ** 20
-        items = [("Python, numpy, PETSc and MPI at start", cur["start"] * mib),
-                 (f"operator Mats ({r.get('mat_label')})", b["mats"]),
-                 ("particle arrays", b["particle_arrays"]),
-                 ("the rest of the problem (its arrays and Vecs, allocator slack)",
-                  (cur["problem"] - cur["start"]) * mib - b["mats"] - b["particle_arrays"]),
-                 ("the solver's Mat J", b["solver_mats"]),
-                 ("the rest of the solver's set-up (SNES/KSP Vecs)",
-                  (cur["solver"] - cur["problem"]) * mib - b["solver_mats"]),
-                 ("stepping, at its peak: the Jacobian's scratch Mat, the preconditioner, "
-                  "Krylov Vecs, retention arrays", (ph["steps"] - cur["solver"]) * mib)]
-        L += [f"Where the bytes go, newton, stream, N = {r['particles']:,} on {r['ranks']} "
-              "rank(s) (per rank, MAX over ranks; held = the resident set at the end of each "
-              "phase, the last row up to the run's peak):", "",
-              "| item | bytes/rank | bytes/particle |", "|---|---:|---:|"]
-        for name, v in items:
-            L.append(f"| {name} | {v:,.0f} | {v / per_rank:,.0f} |")
-        L += [f"| **peak RSS** | **{ph['steps'] * mib:,.0f}** | "
-              f"**{ph['steps'] * mib / per_rank:,.0f}** |",
-              f"| (set-up's own peak: pair search, assembly, W_H; not held) | "
-              f"{ph['problem'] * mib:,.0f} | {ph['problem'] * mib / per_rank:,.0f} |", ""]
+        L += bytes_table(
+            r, f"Where the bytes go, newton, stream, N = {r['particles']:,} on {r['ranks']} "
+            "rank(s) (per rank, MAX over ranks; held = the resident set at the end of each "
+            "phase, the last row up to the run's peak):", solver="the solver's Mat J",
+            solver_rest="the rest of the solver's set-up (SNES/KSP Vecs)",
+            setup="set-up's own peak: pair search, assembly, W_H; not held")
     failed = [r for r in data["rows"] if "error" in r]
     for r in failed:
         L.append(f"- failed: {r['kind']} N = {r['n_requested']:g}, {r['ranks']} rank(s), "

@@ -82,6 +82,29 @@ def run(np_: int, args: list[str], timeout: float = 7200) -> dict:
     return r
 
 
+def bytes_table(r: dict, title: str, *, solver: str, solver_rest: str, setup: str) -> list:
+    """The "where the bytes go" table of one implicit worker run (its phases' resident sets
+    and the sizes it measured), per rank and per particle, as Markdown lines."""
+    b, cur, ph = r["bytes"], r["held_mib"], r["rss_mib"]
+    per_rank = r["particles"] / r["ranks"]
+    mib = 2.0 ** 20
+    rows = [("Python, numpy, PETSc and MPI at start", cur["start"] * mib),
+            (f"operator Mats ({r.get('mat_label', 'G_x, G_y, W')})", b["mats"]),
+            ("particle arrays", b["particle_arrays"]),
+            ("the rest of the problem (its arrays and Vecs, allocator slack)",
+             (cur["problem"] - cur["start"]) * mib - b["mats"] - b["particle_arrays"]),
+            (solver, b["solver_mats"]),
+            (solver_rest, (cur["solver"] - cur["problem"]) * mib - b["solver_mats"]),
+            ("stepping, at its peak: the Jacobian's scratch Mat, the preconditioner, "
+             "Krylov Vecs, retention arrays", (ph["steps"] - cur["solver"]) * mib)]
+    L = [title, "", "| item | bytes/rank | bytes/particle |", "|---|---:|---:|"]
+    L += [f"| {name} | {v:,.0f} | {v / per_rank:,.0f} |" for name, v in rows]
+    return L + [f"| **peak RSS** | **{ph['steps'] * mib:,.0f}** | "
+                f"**{ph['steps'] * mib / per_rank:,.0f}** |",
+                f"| ({setup}) | {ph['problem'] * mib:,.0f} | "
+                f"{ph['problem'] * mib / per_rank:,.0f} |", ""]
+
+
 def load() -> str:
     try:
         return " ".join(f"{x:.2f}" for x in os.getloadavg())
@@ -466,32 +489,15 @@ def write_doc(res: dict):
         big = [r for r in ok if r["pc_name"] == DEFAULT_LARGE and "solver_mats" in r["bytes"]]
         if big:  # deliverable 3 for the implicit path: where the bytes go
             r = max(big, key=lambda r: r["particles"])
-            n, ranks, b, ph = r["particles"], r["ranks"], r["bytes"], r["rss_mib"]
-            cur = r["held_mib"]
-            per_rank = n / ranks
-            mib = 2.0 ** 20
-            rows = [("Python, numpy, PETSc and MPI at start", cur["start"] * mib),
-                    (f"operator Mats ({r.get('mat_label', 'G_x, G_y, W')})", b["mats"]),
-                    ("particle arrays", b["particle_arrays"]),
-                    ("the rest of the problem (its arrays and Vecs, allocator slack)",
-                     (cur["problem"] - cur["start"]) * mib - b["mats"] - b["particle_arrays"]),
-                    ("the solver's Mats (J" + (")" if r.get("gradient_storage") == "stream"
-                                                 else " and the constant W_H)"),
-                     b["solver_mats"]),
-                    ("the rest of the solver's set-up (SNES/KSP Vecs, W_H's freed work Mat)",
-                     (cur["solver"] - cur["problem"]) * mib - b["solver_mats"]),
-                    ("stepping, at its peak: the Jacobian's scratch Mat, the preconditioner, "
-                     "Krylov Vecs, retention arrays", (ph["steps"] - cur["solver"]) * mib)]
-            L += [f"Where the bytes go, implicit Newton with {r['pc_name']}, N = {n:,} on "
-                  f"{ranks} ranks (per rank, MAX over ranks; held = the resident set at the end "
-                  "of each phase, the last row up to the run's peak `ru_maxrss`):", "",
-                  "| item | bytes/rank | bytes/particle |", "|---|---:|---:|"]
-            for name, v in rows:
-                L.append(f"| {name} | {v:,.0f} | {v / per_rank:,.0f} |")
-            L += [f"| **peak RSS** | **{ph['steps'] * mib:,.0f}** | "
-                  f"**{ph['steps'] * mib / per_rank:,.0f}** |",
-                  f"| (set-up's own peak, neighbour search and assembly; not held) | "
-                  f"{ph['problem'] * mib:,.0f} | {ph['problem'] * mib / per_rank:,.0f} |", ""]
+            n, ranks = r["particles"], r["ranks"]
+            stream = r.get("gradient_storage") == "stream"
+            L += bytes_table(
+                r, f"Where the bytes go, implicit Newton with {r['pc_name']}, N = {n:,} on "
+                f"{ranks} ranks (per rank, MAX over ranks; held = the resident set at the end "
+                "of each phase, the last row up to the run's peak `ru_maxrss`):",
+                solver=("the solver's Mats (J" + (")" if stream else " and the constant W_H)")),
+                solver_rest="the rest of the solver's set-up (SNES/KSP Vecs, W_H's freed work "
+                "Mat)", setup="set-up's own peak, neighbour search and assembly; not held")
             if "discharge_wall" in r:
                 L += [f"One output's discharge q (eq. 60) at this size: "
                       f"{r['discharge_wall']:.2f} s = {r['discharge_wall'] / r['matmult_wall']:.0f}"

@@ -92,11 +92,10 @@ def test_tighter_tolerances_give_smaller_time_errors_on_example1(column_ref):
     assert np.abs(sim.h_final - h_ref).max() / span > errs[0]
 
 
-def test_crank_nicolson_meets_the_tolerance_on_the_tracy_box():
-    """The Tracy (2006) box at t = 0.5 day, dx 0.76 m: with rtol 1e-2, Crank-Nicolson's time
-    error is below 0.5 % of the head range (measured 0.20 %) and its total error equals the
-    space error of the time-converged run to 0.5 % (the uncontrolled first step of a tenth of
-    the output interval cost 2.6 %)."""
+@pytest.fixture(scope="module")
+def tracy_ref():
+    """The Tracy (2006) box of cases/tracy_2d.py (dx 0.76 m, t = 0.5 day), its time-converged
+    Crank-Nicolson run (dt <= 1e-3 day): (tracy2006, scene maker, run, soil mask, |h_r|)."""
     sys.path[:0] = [str(ROOT / "cases"), str(ROOT / "bench")]
     try:
         import tracy2006 as X
@@ -105,11 +104,18 @@ def test_crank_nicolson_meets_the_tolerance_on_the_tracy_box():
         del sys.path[:2]
     make = lambda: T.scene(dx=0.76, t_end=0.5, n_out=1)  # noqa: E731
     ref, _ = _run(make, 0.0, theta=0.5, dt_max=1e-3)
+    return X, make, ref, ~ref.pb.mirror & ~ref.pb.fixed, -T.H_R
+
+
+def test_crank_nicolson_meets_the_tolerance_on_the_tracy_box(tracy_ref):
+    """The Tracy (2006) box at t = 0.5 day, dx 0.76 m: with rtol 1e-2, Crank-Nicolson's time
+    error is below 0.5 % of the head range (measured 0.20 %) and its total error equals the
+    space error of the time-converged run to 0.5 % (the uncontrolled first step of a tenth of
+    the output interval cost 2.6 %)."""
+    X, make, ref, soil, span = tracy_ref
     sim, s = _run(make, 1e-2, theta=0.5)
-    soil = ~ref.pb.mirror & ~ref.pb.fixed
     x = ref.p.x[soil]
     exact = X.head(x[:, 0], x[:, 1], 0.5)
-    span = -T.H_R
     e_time = np.abs(sim.h_final[soil] - ref.h_final[soil]).max() / span
     e_space = np.abs(ref.h_final[soil] - exact).max() / span
     e_total = np.abs(sim.h_final[soil] - exact).max() / span
@@ -160,20 +166,12 @@ def test_accuracy_and_rtol_together_are_refused():
         opts.delValue("seepage_rtol")
 
 
-def test_crank_nicolson_accuracy_request_is_met_within_a_factor_two():
+def test_crank_nicolson_accuracy_request_is_met_within_a_factor_two(tracy_ref):
     """-seepage_accuracy A with Crank-Nicolson on the Tracy (2006) box (dx 0.76 m, t = 0.5 day):
     rtol = (A/0.026)^2, up to 1e-1 (measured in docs/time-accuracy.md: the law holds as a bound
     to rtol 1e-1); the time error is between A/2 and A (measured 0.31 % at A = 0.5 %, 0.20 % at
     0.25 %: before the cap was raised from 1e-2 the first request got 0.21 %, 0.04 of A)."""
-    sys.path[:0] = [str(ROOT / "cases"), str(ROOT / "bench")]
-    try:
-        import tracy_2d as T
-    finally:
-        del sys.path[:2]
-    make = lambda: T.scene(dx=0.76, t_end=0.5, n_out=1)  # noqa: E731
-    ref, _ = _run(make, 0.0, theta=0.5, dt_max=1e-3)
-    soil = ~ref.pb.mirror & ~ref.pb.fixed
-    span = -T.H_R
+    _, make, ref, soil, span = tracy_ref
     for acc in (5e-3, 2.5e-3):
         sim, s = _run_accuracy(make, acc, theta=0.5)
         e = np.abs(sim.h_final[soil] - ref.h_final[soil]).max() / span
