@@ -623,7 +623,10 @@ class SeepageProblem(ImageBoundaries):
         w = self.Cl[idx] * h + self.porosity[idx]
         if self.retention is not None:
             for soil, n, ridx in self.retention.parts:
-                sel = np.isin(idx, ridx)
+                if isinstance(ridx, slice):  # a contiguous region
+                    sel = (idx >= ridx.start) & (idx < ridx.stop)
+                else:
+                    sel = np.isin(idx, ridx)
                 if sel.any():
                     w[sel] += n * soil.saturation(h[sel]) - n
         return w

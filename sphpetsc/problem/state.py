@@ -29,7 +29,7 @@ class Retention:
     name = "retention"
 
     def __init__(self, materials: dict, region_index: dict):
-        self.parts = [(materials[r].soil, materials[r].porosity, idx)
+        self.parts = [(materials[r].soil, materials[r].porosity, _as_slice(idx))
                       for r, idx in region_index.items() if materials[r].soil is not None]
         self.evaluations = 0
 
@@ -38,13 +38,19 @@ class Retention:
         Newton Jacobian of the h form uses it; the mixed form's storage term is exact)."""
         self.evaluations += 1
         for soil, n, idx in self.parts:
-            if not len(idx):
+            if not _size(idx, st.h):
                 continue
             s = soil.state(st.h[idx], derivatives=derivatives)
-            st.kr[idx] = s.relative_permeability
-            st.Sr[idx] = s.saturation
-            st.C[idx] += n * s.dsaturation_dh
-            st.water[idx] += n * s.saturation - n  # relative to the saturated content
+            if _size(idx, st.h) == len(st.h):  # one soil everywhere: take its arrays
+                st.kr, st.Sr = s.relative_permeability, s.saturation
+            else:
+                st.kr[idx] = s.relative_permeability
+                st.Sr[idx] = s.saturation
+            w = np.multiply(s.dsaturation_dh, n, out=s.dsaturation_dh)
+            st.C[idx] += w
+            w = np.multiply(s.saturation, n, out=w)
+            w -= n
+            st.water[idx] += w  # relative to the saturated content
             if derivatives:
                 st.dkr[idx] = s.drelative_permeability_dh
             if second:
@@ -54,9 +60,21 @@ class Retention:
         """Add dk_r/dh (and, with ``second``, dC/dh) to a state :meth:`apply` has filled at the
         same h: the Newton Jacobian after the residual (its values are not recomputed)."""
         for soil, n, idx in self.parts:
-            if not len(idx):
+            if not _size(idx, st.h):
                 continue
             dkr, d2 = soil.newton_terms(st.h[idx], second=second)
             st.dkr[idx] = dkr
             if second:
                 st.dC[idx] = n * d2
+
+
+def _as_slice(idx: np.ndarray):
+    """A region's particle indices as a slice when they are contiguous (one region: all of
+    them), so that gathering and scattering its fields copies no index array."""
+    if len(idx) and idx[-1] - idx[0] == len(idx) - 1:
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return idx
+
+
+def _size(idx, h: np.ndarray) -> int:
+    return len(range(*idx.indices(len(h)))) if isinstance(idx, slice) else len(idx)

@@ -164,9 +164,8 @@ class SoilModel:
     def newton_terms(self, h: ArrayLike, *, second: bool = False
                      ) -> tuple[FloatArray, FloatArray | None]:
         r""":math:`dk_r/dh` and, with ``second``, :math:`d^2S_r/dh^2` (else None): what a Newton
-        Jacobian adds to a state the residual has already evaluated at the same ``h``. This
-        default calls :meth:`state` and :meth:`d2saturation_dh2`; a model overrides it to share
-        intermediates."""
+        Jacobian adds to a state the residual has evaluated at the same ``h`` without
+        derivatives. This default calls :meth:`state` and :meth:`d2saturation_dh2`."""
         dkr = self.state(h, derivatives=True).drelative_permeability_dh
         return dkr, (self.d2saturation_dh2(h) if second else None)
 
@@ -334,8 +333,15 @@ class VanGenuchtenMualem(SoilModel, name="van_genuchten_mualem", aliases=("vgm",
         x^{g_n})]` from :math:`u = \ln x^{g_n}`, through one :math:`t = \ln(1 + e^{-|u|})`:
         :math:`L = \max(u, 0) + t` and :math:`\ln(1 - S_e^{1/m}) = \min(u, 0) - t` (no
         cancellation, wet or dry)."""
-        t = np.log1p(np.exp(-np.abs(u)))
-        return np.maximum(u, 0.0) + t, np.minimum(u, 0.0) - t
+        t = np.abs(u)
+        np.negative(t, out=t)
+        np.exp(t, out=t)
+        np.log1p(t, out=t)
+        L = np.maximum(u, 0.0)
+        L += t
+        lomw = np.minimum(u, 0.0)
+        lomw -= t
+        return L, lomw
 
     def _bracket(self, u: FloatArray, L: FloatArray | None = None) -> FloatArray:
         r""":math:`B = 1 - (1 - S_e^{1/m})^m` from :math:`u = \ln x^{g_n}`."""
@@ -343,74 +349,105 @@ class VanGenuchtenMualem(SoilModel, name="van_genuchten_mualem", aliases=("vgm",
 
     def state(self, h: ArrayLike, *, derivatives: bool = True) -> SoilState:
         """All five quantities; ``derivatives=False`` skips dk_r/dh (returned as zeros): the
-        explicit rate and the Picard/mixed-form residual need only S, k_r and dS/dh."""
-        h_arr, unsaturated = _split(h)
-        n, m, l = self.g_n, self.m, self.g_l
-        span = self.S_sat - self.S_res
+        explicit rate and the Picard/mixed-form residual need only S, k_r and dS/dh.
 
-        S_e = np.ones_like(h_arr)
-        k_r = np.ones_like(h_arr)
-        dSe = np.zeros_like(h_arr)
-        dkr = np.zeros_like(h_arr)
-        # all unsaturated (the common case): no gather/scatter through the mask
-        sel = slice(None) if (h_arr.ndim and unsaturated.all()) else unsaturated
+        In place (one temporary per operation), and dk_r/dh from the same logarithms: two
+        exponentials more (measured in docs/newton-cost.md against two evaluations).
+        """
+        h_arr = np.asarray(h, dtype=float)
+        if h_arr.ndim != 1:
+            st = self.state(h_arr.reshape(-1), derivatives=derivatives)
+            return SoilState(*(a.reshape(h_arr.shape) for a in st))
+        n = len(h_arr)
+        S_e, k_r, dsat = np.empty(n), np.empty(n), np.empty(n)
+        dkr = np.empty(n) if derivatives else np.zeros(n)
+        self._curves(h_arr, S_e, k_r, dsat, dkr if derivatives else None)
+        if self.h_smooth > 0.0:
+            self._smooth(h_arr, k_r, dkr if derivatives else None)
+        sat = (self.S_sat - self.S_res) * S_e
+        sat += self.S_res
+        return SoilState(effective_saturation=S_e, saturation=sat, relative_permeability=k_r,
+                         dsaturation_dh=dsat, drelative_permeability_dh=dkr)
 
-        x = np.clip(-self.g_a * h_arr[sel], _MIN_SCALED_SUCTION, _MAX_SCALED_SUCTION)
-        log_x = np.log(x)
-        u = n * log_x  # ln x^n
+    def _curves(self, h, S_e, k_r, dsat, dkr) -> None:
+        """:meth:`state` into the given output arrays. Every head goes through the
+        unsaturated formulas (a saturated one at the smallest suction) and the saturated
+        ones are then set; with ``dkr`` also dk_r/dh, at the capped suction for g_n < 2."""
+        m = self.m
+        unsat = h < 0.0
+        x = np.multiply(h, -self.g_a)
+        np.clip(x, _MIN_SCALED_SUCTION, _MAX_SCALED_SUCTION, out=x)
+        log_x = np.log(x, out=x)
+        u = self.g_n * log_x  # ln x^n
         L, lomw = self._logs(u)
         log_Se = -m * L
-        B = -np.expm1(m * lomw)
-        log_c = np.log(self.g_a * (n - 1.0))
-        Se_u = np.exp(log_Se)
-        S_e[sel] = Se_u
-        k_r[sel] = (np.sqrt(Se_u) if l == 0.5 else np.exp(l * log_Se)) * B * B
-        dSe[sel] = np.exp(log_c + m * u - (m + 1.0) * L)
+        B = np.multiply(lomw, m, out=lomw)
+        np.expm1(B, out=B)
+        np.negative(B, out=B)  # B = 1 - (1 - S_e^(1/m))^m
+        E = np.multiply(u, m, out=u)
+        E += self._log_c
+        E -= (m + 1.0) * L  # ln dS_e/dh
+        np.exp(log_Se, out=S_e)
+        Se_l = self._se_power(S_e, log_Se)
+        np.multiply(B, B, out=k_r)
+        if isinstance(Se_l, np.ndarray):
+            k_r *= Se_l
+        np.exp(E, out=dsat)
+        dsat *= self.S_sat - self.S_res
+        wet = ~unsat  # (NaN heads too: h < 0 is false)
+        if wet.any():
+            S_e[wet] = 1.0
+            k_r[wet] = 1.0
+            dsat[wet] = 0.0
+            E[wet] = -np.inf  # dk_r/dh = 0 (and no overflow at the floored suction)
+        if dkr is None:
+            return
+        if self.g_n < 2.0:
+            # dk_r/dh is evaluated at the suction capped at g_a h_cap (see Notes): the chain
+            # again on the (few) capped unsaturated heads
+            log_cap = np.log(self.g_a * self.h_cap)
+            cap = np.flatnonzero((log_x < log_cap) & unsat)
+            if len(cap):
+                lx = np.full(len(cap), log_cap)
+                uc = self.g_n * lx
+                Lc, lomwc = self._logs(uc)
+                log_x[cap], L[cap] = lx, Lc
+                B[cap] = -np.expm1(m * lomwc)
+                E[cap] = self._log_c + m * uc - (m + 1.0) * Lc
+                lSe = -m * Lc
+                log_Se[cap] = lSe
+                if isinstance(Se_l, np.ndarray):
+                    Se_l[cap] = self._se_power(np.exp(lSe), lSe)
+        # dk_r/dh = S_e^l B [l B (dS_e/dh)/S_e + 2 (dS_e/dh)/x]
+        a = np.subtract(E, log_Se, out=log_Se)
+        np.exp(a, out=a)
+        a *= self.g_l
+        a *= B
+        b = np.subtract(E, log_x, out=E)
+        np.exp(b, out=b)
+        b *= 2.0
+        a += b
+        a *= B
+        if isinstance(Se_l, np.ndarray):
+            a *= Se_l
+        dkr[:] = a
 
-        if self.h_smooth > 0.0:
-            self._smooth(h_arr, k_r, None)
-        if not derivatives:
-            return SoilState(effective_saturation=S_e, saturation=self.S_res + span * S_e,
-                             relative_permeability=k_r, dsaturation_dh=span * dSe,
-                             drelative_permeability_dh=dkr)
-        if n < 2.0:  # regularise the unbounded dk_r/dh near saturation
-            x_cap = self.g_a * self.h_cap
-            log_x = np.maximum(log_x, np.log(x_cap))
-            u = n * log_x
-            L, lomw = self._logs(u)
-            log_Se = -m * L
-            B = -np.expm1(m * lomw)
-        dSe_over_Se = np.exp(log_c + m * u - (m + 1.0) * L - log_Se)
-        dSe_over_x = np.exp(log_c + m * u - log_x - (m + 1.0) * L)
-        dkr[sel] = np.exp(l * log_Se) * B * (l * B * dSe_over_Se + 2.0 * dSe_over_x)
-        if self.h_smooth > 0.0:
-            self._smooth(h_arr, np.empty_like(h_arr), dkr)
+    @property
+    def _log_c(self) -> float:
+        return float(np.log(self.g_a * (self.g_n - 1.0)))
 
-        return SoilState(
-            effective_saturation=S_e,
-            saturation=self.S_res + span * S_e,
-            relative_permeability=k_r,
-            dsaturation_dh=span * dSe,
-            drelative_permeability_dh=dkr,
-        )
+    def _se_power(self, Se: FloatArray, log_Se: FloatArray) -> FloatArray | float:
+        r""":math:`S_e^{g_l}` (1 for :math:`g_l = 0`, a square root for 0.5)."""
+        if self.g_l == 0.0:
+            return 1.0
+        return np.sqrt(Se) if self.g_l == 0.5 else np.exp(self.g_l * log_Se)
 
     def newton_terms(self, h: ArrayLike, *, second: bool = False
                      ) -> tuple[FloatArray, FloatArray | None]:
-        """dk_r/dh and d²S_r/dh² from one set of logarithms: the same numbers as :meth:`state`
-        and :meth:`d2saturation_dh2` (same operations on the same, capped, suction), without
-        the values the residual has already computed."""
-        h_arr, sel, log_x, u, L, lomw = self._capped(h)
-        n, m, l = self.g_n, self.m, self.g_l
-        dkr = np.zeros_like(h_arr)
-        log_Se = -m * L
-        B = -np.expm1(m * lomw)
-        log_c = np.log(self.g_a * (n - 1.0))
-        dSe_over_Se = np.exp(log_c + m * u - (m + 1.0) * L - log_Se)
-        dSe_over_x = np.exp(log_c + m * u - log_x - (m + 1.0) * L)
-        dkr[sel] = np.exp(l * log_Se) * B * (l * B * dSe_over_Se + 2.0 * dSe_over_x)
-        if self.h_smooth > 0.0:
-            self._smooth(h_arr, np.empty_like(h_arr), dkr)
-        return dkr, (self._second(h_arr, sel, log_x, u, L) if second else None)
+        """dk_r/dh and d²S_r/dh²: the same numbers as :meth:`state` and
+        :meth:`d2saturation_dh2`."""
+        dkr = self.state(h, derivatives=True).drelative_permeability_dh
+        return dkr, (self.d2saturation_dh2(h) if second else None)
 
     def _capped(self, h: ArrayLike):
         """h, the unsaturated selection and the logarithms of the suction x = g_a|h|, capped

@@ -286,7 +286,10 @@ class ImplicitSolver:
         - (1 - theta)/theta (div + src)(t_old); theta = 1 is backward Euler.
         """
         pb = self.pb
-        st = pb.state(h.copy())
+        # Newton: dk_r/dh in the same pass over the soil (two exponentials more), so that the
+        # Jacobian at this iterate evaluates no soil curve
+        newton = self.jacobian == "newton"
+        st = pb.state(h.copy(), derivatives=newton, second=newton and self.form == "h")
         before = pb.ops.div_calls
         div = pb.divergence(st, self._work[0]).getArray(readonly=True).copy()
         # the W_H H, W k of this iterate (Jacobian), if this residual made them (one call)
@@ -340,11 +343,13 @@ class ImplicitSolver:
             newton = self.jacobian == "newton"
             second = newton and self.form == "h"
             last = getattr(self, "_last_state", None)
-            same = last is not None and last.dkr is None and np.array_equal(last.h, h)
+            same = last is not None and np.array_equal(last.h, h)
             if same:
                 # SNES evaluates J where it last evaluated F: keep that state's S_r, k_r, C~
-                # and add only the derivatives (a local choice: no collective depends on it)
-                st = pb.add_derivatives(last, second=second) if newton else last
+                # and its dk_r/dh (the residual's, with Newton); add only what is missing (a
+                # local choice: no collective depends on it)
+                st = pb.add_derivatives(last, second=second) if newton and last.dkr is None \
+                    else last
             else:
                 st = pb.state(h.copy(), derivatives=newton, second=second)
             pb._mirror(st, pb._H)
