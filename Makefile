@@ -85,12 +85,14 @@ examples:
 3d:
 	$(PY) bench/three_d.py
 
-# issue 10 (about 1.5 hours on 2 cores, up to 4e6 particles and ~14 GB): docs/scaling.md,
-# docs/memory.md (the gradient Mats held against streamed)
+# issue 10 (about 1.7 hours on 2 cores, up to 4e6 particles and ~14 GB): docs/scaling.md,
+# docs/memory.md (the gradient Mats held against streamed), docs/newton-cost.md (one Newton
+# iteration outside KSP)
 bench-large:
 	$(PY) bench/large_scale.py
 	$(PY) bench/gradient_storage.py --sizes 1e6,4e6 --ranks 2
 	$(PY) bench/gradient_storage.py --sizes 2e6 --ranks 1,2 --kinds explicit
+	$(PY) bench/newton_cost.py --sizes 1e5,1e6,4e6 --ranks 2
 
 lint:
 	$(PY) -m ruff check sphpetsc tests cases bench || true

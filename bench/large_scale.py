@@ -465,7 +465,9 @@ def write_doc(res: dict):
               "h = −z with a ponded top, water compressibility only (C_l = 1.8e-6 1/m), two "
               "backward-Euler Newton steps of dt = 1e-3 day, GMRES with KSP rtol 1e-10, 2 ranks. "
               "*KSP/Newton*: linear iterations per Newton iteration; the breakdown is per Newton "
-              "iteration in units of one MatMult of W on the same particles.", "",
+              "iteration in units of one MatMult of W on the same particles (the residual and "
+              "Jacobian columns as of the date above; docs/newton-cost.md measures them after "
+              "the in-place Jacobian of 2026-12-22).", "",
               "| N | preconditioner | Newton its | KSP its | KSP/Newton | residual | Jacobian | PC "
               "set-up | KSP | wall [s] |", "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for r in sol:

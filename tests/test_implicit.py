@@ -68,6 +68,50 @@ def test_newton_jacobian_matches_finite_differences(aniso):
         assert (0, 1) in sim.pb.ops.W
 
 
+def _dense(A):
+    n = A.getSize()[0]
+    D = np.zeros((n, n))
+    for i in range(n):
+        cols, vals = A.getRow(i)
+        D[i, cols] = vals
+    return D
+
+
+@pytest.mark.parametrize("newton", [True, False])
+def test_isotropic_jacobian_in_place_equals_three_term_formula(newton):
+    """The isotropic Jacobian built in P alone (sphpetsc.time.jacobian: divisions by k and by
+    k + H_s k', a shifted head) equals -diag(k) W_H - W diag(k + H k')/2 + diag(H) W diag(k')/2
+    term by term at 1000 m elevation, with k underflowing to 0 (Gardner, alpha |h| > 745) and
+    saturated particles (k' = 0) among the others."""
+    from sphpetsc.time.jacobian import isotropic_offdiagonal
+
+    soil = from_name("gardner", alpha=2.0, S_sat=1.0, S_res=0.2)
+    x, sc = _random_scene(3, soil, False)
+    sim = ImplicitSolver(sc, method="newton")
+    pb = sim.pb
+    W = next(iter(pb.ops.W.values()))
+    WH = pb.ops.laplacian_head_operator(pb.correct.getArray(readonly=True))
+    h = -1.0 - x[:, 1] + 0.3 * np.sin(5 * x[:, 0])
+    h[:6] = -500.0  # k = exp(-1000) = 0 in double precision
+    h[6:12] = 0.2  # saturated: k' = 0
+    st = pb.state(h, derivatives=True)
+    assert np.sum(st.kr == 0.0) == 6 and np.sum(st.dkr == 0.0) >= 12
+    H = st.H + 1000.0
+    k, dk = st.kr * 3.0, st.dkr * 3.0
+    P = W.duplicate(copy=False)
+    isotropic_offdiagonal(P, W, WH, k, dk if newton else None, H, pb.p.global_vector(),
+                          pb.p.global_vector(), sim.comm)
+    Wd, WHd = _dense(W), _dense(WH)
+    ref = -k[:, None] * WHd - 0.5 * Wd * k[None, :]
+    if newton:
+        ref += -0.5 * Wd * (H * dk)[None, :] + 0.5 * H[:, None] * Wd * dk[None, :]
+    got = _dense(P)
+    scale = np.abs(ref).max()
+    assert np.abs(got - ref).max() < 1e-12 * scale
+    # the entries of the dry rows and columns are exact zeros and finite, not inf or nan
+    assert np.all(np.isfinite(got))
+
+
 @pytest.mark.parametrize("aniso", [False, True])
 def test_jacobian_after_residual_reuses_its_state_exactly(aniso):
     """SNES evaluates J where it last evaluated F; the Jacobian then keeps that state and adds

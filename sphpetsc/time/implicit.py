@@ -75,6 +75,7 @@ from ..problem.problem import SeepageProblem
 from ..scene.scene import Scene
 from .control import Interrupts, announce, finish, open_run
 from .implicit_options import METHODS
+from .jacobian import isotropic_offdiagonal
 from .steady import STEADY_EASY_ITS, STEADY_T_MAX, ser_factor, steady_residual
 from .timeerror import TimeErrorControl, accuracy_tolerances
 
@@ -432,71 +433,36 @@ class ImplicitSolver:
         return True
 
     def _jacobian_isotropic(self, st, h, P, newton: bool, reuse: bool = False):
-        r"""The Jacobian of an isotropic scene from the constant :math:`W_H` (see
-        :meth:`sphpetsc.sph.assembly.SPHOperators.laplacian_head_operator`).
-
-        With :math:`\mathrm{div} = k\circ(W_H H) + \tfrac12 W(kH) - \tfrac12 H\circ(Wk)`:
-
-        .. math::
-            \partial\,\mathrm{div}/\partial H = \mathrm{diag}(k) W_H
-                + \tfrac12 W \mathrm{diag}(k) - \tfrac12\mathrm{diag}(Wk), \\
-            \partial\,\mathrm{div}/\partial k = \mathrm{diag}(W_H H)
-                + \tfrac12 W\mathrm{diag}(H) - \tfrac12 \mathrm{diag}(H) W,
-
-        the second times dk/dh (Newton). The off-diagonal part of the second combines with the
-        first's :math:`\tfrac12 W\mathrm{diag}(k)` into
-        :math:`\tfrac12 W \mathrm{diag}(k + H k') - \tfrac12\mathrm{diag}(H) W
-        \mathrm{diag}(k')`: 5-6 passes over the Mat values instead of 14. With ``reuse`` the
-        residual's :math:`W_H H` and :math:`Wk` at this iterate are taken as they are.
-        """
+        r"""The Jacobian of an isotropic scene from the constant W_H, in P alone
+        (:func:`sphpetsc.time.jacobian.isotropic_offdiagonal`) plus its diagonal
+        :math:`\tfrac12 Wk - (W_H H) k' + \tilde C/(\theta\,dt)`. With ``reuse`` the
+        residual's :math:`W_H H` and :math:`Wk` at this iterate are taken as they are."""
         pb = self.pb
         ops_ = pb.ops
-        c = ops_.components[0]
-        W = ops_.W[c]
+        W = ops_.W[ops_.components[0]]
         WH = ops_.laplacian_head_operator(pb.correct.getArray(readonly=True))
-        Wt = self._scratch_mat()
         kvec, diag, tmp = self._work[1], self._work[2], self._work[3]
-        k = st.kr * pb.ksat[:, 0, 0]
-        H = st.H
-        # P = -diag(k) W_H  (the residual is storage - div)
-        WH.copy(P, structure=_SAME)
-        kvec.getArray()[:] = -k
-        P.diagonalScale(kvec, None)
+        ksat = pb.ksat[:, 0, 0]
+        k = st.kr * ksat
+        dk = st.dkr * ksat if newton else None
         if reuse:
             whh, wk = ops_.last_products
         else:
             kvec.getArray()[:] = k
             W.mult(kvec, tmp)
             wk = tmp.getArray(readonly=True).copy()
-        d = 0.5 * wk
+            if newton:
+                pb._H.getArray()[:] = st.H
+                WH.mult(pb._H, tmp)
+                whh = tmp.getArray(readonly=True).copy()
+        d = np.multiply(wk, 0.5, out=diag.getArray())  # the diagonal, built in diag
         if newton:
-            dk = st.dkr * pb.ksat[:, 0, 0]
-            if not reuse:
-                Hv = pb._H
-                Hv.getArray()[:] = H
-                WH.mult(Hv, tmp)
-                whh = tmp.getArray(readonly=True)
             d -= whh * dk
-            # -0.5 W diag(k + H dk) + 0.5 diag(H) W diag(dk)
-            W.copy(Wt, structure=_SAME)
-            kvec.getArray()[:] = k + H * dk
-            Wt.diagonalScale(None, kvec)
-            P.axpy(-0.5, Wt, structure=_SAME)
-            W.copy(Wt, structure=_SAME)
-            kvec.getArray()[:] = dk
-            tmp.getArray()[:] = H
-            Wt.diagonalScale(tmp, kvec)
-            P.axpy(0.5, Wt, structure=_SAME)
-        else:
-            W.copy(Wt, structure=_SAME)
-            kvec.getArray()[:] = k
-            Wt.diagonalScale(None, kvec)
-            P.axpy(-0.5, Wt, structure=_SAME)
         dte = self.theta * self.dt
-        acc = st.C / dte
-        if self.form == "h" and newton:
-            acc = acc + (st.dC if st.dC is not None else 0.0) * (h - self.h_old) / dte
-        diag.getArray()[:] = d + acc
+        d += st.C / dte
+        if self.form == "h" and newton and st.dC is not None:
+            d += st.dC * (h - self.h_old) / dte
+        isotropic_offdiagonal(P, W, WH, k, dk, st.H, kvec, tmp, self.comm)
         P.setDiagonal(diag, addv=PETSc.InsertMode.ADD_VALUES)
 
     def _newton_k_terms(self, c, fac, st, ksat_c, Hv, P, diag, corr_mask):
