@@ -221,9 +221,11 @@ class ImplicitSolver:
             # the constant W_H of the residual, built now so that its transient work Mat is
             # freed before J exists (one Mat less at the peak)
             pb.ops.laplacian_head_operator(pb.correct.getArray(readonly=True))
-        # J, W, W_H and the G share one pattern; a Jacobian needs one scratch Mat of it, made
-        # for the assembly and freed before PCSetUp (_scratch_mat): the AMG hierarchy reuses
-        # its memory (measured at 2.5e5 particles, ponded box: peak 3,847 -> see docs/scaling.md)
+        # J, W, W_H and the G share one pattern; an anisotropic (or non-Laplacian) Jacobian
+        # needs one scratch Mat of it, made for the assembly and freed before PCSetUp
+        # (_scratch_mat): the AMG hierarchy reuses its memory (measured at 2.5e5 particles,
+        # ponded box: peak 3,847 -> see docs/scaling.md); the isotropic one needs none
+        # (sphpetsc.time.jacobian)
         self._scratch = None
         snes = PETSc.SNES().create(comm=self.comm)
         snes.setFunction(self._residual, p.global_vector())
