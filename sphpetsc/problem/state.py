@@ -31,17 +31,19 @@ class Retention:
     def __init__(self, materials: dict, region_index: dict):
         self.parts = [(materials[r].soil, materials[r].porosity, _as_slice(idx))
                       for r, idx in region_index.items() if materials[r].soil is not None]
+        self._counts = [len(idx) for r, idx in region_index.items()
+                        if materials[r].soil is not None]
         self.evaluations = 0
 
     def apply(self, st: State, *, derivatives: bool, second: bool = False):
         """Fill the state; ``derivatives``: dk_r/dh (Newton); ``second``: dC/dh too (only the
         Newton Jacobian of the h form uses it; the mixed form's storage term is exact)."""
         self.evaluations += 1
-        for soil, n, idx in self.parts:
-            if not _size(idx, st.h):
+        for (soil, n, idx), count in zip(self.parts, self._counts):
+            if not count:
                 continue
             s = soil.state(st.h[idx], derivatives=derivatives)
-            if _size(idx, st.h) == len(st.h):  # one soil everywhere: take its arrays
+            if count == len(st.h):  # one soil everywhere: take its arrays
                 st.kr, st.Sr = s.relative_permeability, s.saturation
             else:
                 st.kr[idx] = s.relative_permeability
@@ -59,8 +61,8 @@ class Retention:
     def apply_derivatives(self, st: State, *, second: bool = False):
         """Add dk_r/dh (and, with ``second``, dC/dh) to a state :meth:`apply` has filled at the
         same h: the Newton Jacobian after the residual (its values are not recomputed)."""
-        for soil, n, idx in self.parts:
-            if not _size(idx, st.h):
+        for (soil, n, idx), count in zip(self.parts, self._counts):
+            if not count:
                 continue
             dkr, d2 = soil.newton_terms(st.h[idx], second=second)
             st.dkr[idx] = dkr
@@ -75,6 +77,3 @@ def _as_slice(idx: np.ndarray):
         return slice(int(idx[0]), int(idx[-1]) + 1)
     return idx
 
-
-def _size(idx, h: np.ndarray) -> int:
-    return len(range(*idx.indices(len(h)))) if isinstance(idx, slice) else len(idx)

@@ -343,10 +343,6 @@ class VanGenuchtenMualem(SoilModel, name="van_genuchten_mualem", aliases=("vgm",
         lomw -= t
         return L, lomw
 
-    def _bracket(self, u: FloatArray, L: FloatArray | None = None) -> FloatArray:
-        r""":math:`B = 1 - (1 - S_e^{1/m})^m` from :math:`u = \ln x^{g_n}`."""
-        return -np.expm1(self.m * self._logs(u)[1])
-
     def state(self, h: ArrayLike, *, derivatives: bool = True) -> SoilState:
         """All five quantities; ``derivatives=False`` skips dk_r/dh (returned as zeros): the
         explicit rate and the Picard/mixed-form residual need only S, k_r and dS/dh.

@@ -456,7 +456,7 @@ class ImplicitSolver:
             if newton:
                 pb._H.getArray()[:] = st.H
                 WH.mult(pb._H, tmp)
-                whh = tmp.getArray(readonly=True).copy()
+                whh = tmp.getArray(readonly=True)  # used below before tmp is overwritten
         d = np.multiply(wk, 0.5, out=diag.getArray())  # the diagonal, built in diag
         if newton:
             d -= whh * dk
